@@ -1,0 +1,165 @@
+"""Robot description: what the pipeline needs to know about a quadruped beyond its MJCF/URDF.
+
+A description names the 12 actuated joints in qpos order (FL, FR, RL, RR × hip, thigh, calf), the
+anchor (root) body, the feet, the default standing pose, tracking PD gains, the 2D-keypoint
+landmarks and the canonical camera. It is a small YAML file; the built-in ones live beside this
+module. Joint limits are read from the model itself (see :mod:`pipeline.robot.model`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pydantic
+import yaml
+
+DESCRIPTIONS_DIR = Path(__file__).parent / "descriptions"
+NUM_JOINTS = 12
+LEG_ORDER = ("FL", "FR", "RL", "RR")
+
+
+class DescriptionError(ValueError):
+    """A robot description file is missing, malformed or inconsistent with its model."""
+
+
+@dataclass(frozen=True)
+class BodyPoint:
+    """A point fixed on a body: offset in the body's frame (m)."""
+
+    name: str
+    body: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class DefaultPose:
+    root_height: float
+    joints: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.joints) != NUM_JOINTS:
+            raise ValueError(f"default_pose.joints needs {NUM_JOINTS} values, got {len(self.joints)}")
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """PD gains per (hip, thigh, calf) or per joint; action_scale maps policy output to radians."""
+
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+    action_scale: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name, gains in (("kp", self.kp), ("kd", self.kd)):
+            if len(gains) not in (3, NUM_JOINTS):
+                raise ValueError(f"tracking.{name} needs 3 (per joint kind) or {NUM_JOINTS} values")
+            if any(g < 0 for g in gains):
+                raise ValueError(f"tracking.{name} must be non-negative")
+
+    def per_joint(self, gains: tuple[float, ...]) -> tuple[float, ...]:
+        return gains * (NUM_JOINTS // len(gains))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The canonical camera, MuJoCo free-camera style: it looks at `lookat` from `distance`."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float      # degrees
+    elevation: float    # degrees
+    fovy: float = 45.0  # degrees, vertical
+    width: int = 832
+    height: int = 480
+
+    def __post_init__(self) -> None:
+        if not 0 < self.fovy < 180:
+            raise ValueError("camera.fovy must be in (0, 180) degrees")
+        if self.width <= 0 or self.height <= 0 or self.distance <= 0:
+            raise ValueError("camera width, height and distance must be positive")
+
+    def position(self) -> tuple[float, float, float]:
+        az, el = math.radians(self.azimuth), math.radians(self.elevation)
+        forward = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+        return tuple(c - self.distance * f for c, f in zip(self.lookat, forward, strict=True))  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    name: str
+    model: str
+    anchor_body: str
+    joints: tuple[str, ...]
+    default_pose: DefaultPose
+    feet: tuple[BodyPoint, ...]
+    tracking: TrackingGains
+    landmarks: tuple[BodyPoint, ...]
+    camera: CameraSpec
+    foot_radius: float = 0.0
+    # Directory the description was read from; relative model paths resolve against it.
+    base_dir: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if len(self.joints) != NUM_JOINTS:
+            raise ValueError(f"joints needs {NUM_JOINTS} names in qpos order, got {len(self.joints)}")
+        if len(set(self.joints)) != NUM_JOINTS:
+            raise ValueError("joint names must be unique")
+        if len(self.feet) != len(LEG_ORDER):
+            raise ValueError("feet needs 4 entries in FL, FR, RL, RR order")
+        names = [lm.name for lm in self.landmarks]
+        if len(set(names)) != len(names):
+            raise ValueError("landmark names must be unique")
+        if len(self.landmarks) < 4:
+            raise ValueError("at least 4 landmarks are needed")
+
+    @property
+    def landmark_names(self) -> tuple[str, ...]:
+        return tuple(lm.name for lm in self.landmarks)
+
+    @property
+    def kp(self) -> tuple[float, ...]:
+        return self.tracking.per_joint(self.tracking.kp)
+
+    @property
+    def kd(self) -> tuple[float, ...]:
+        return self.tracking.per_joint(self.tracking.kd)
+
+    def model_path(self) -> Path | None:
+        """Path of the MJCF/URDF this description points at, or None for a built-in model."""
+        if self.model.startswith("builtin:"):
+            return None
+        path = Path(self.model)
+        return path if path.is_absolute() else Path(self.base_dir) / path
+
+
+_ADAPTER = pydantic.TypeAdapter(RobotDescription)
+
+
+def parse_description(data: dict, base_dir: str | Path = "") -> RobotDescription:
+    """Validate a description mapping (as read from YAML)."""
+    if not isinstance(data, dict):
+        raise DescriptionError("a robot description must be a mapping")
+    try:
+        return _ADAPTER.validate_python({**data, "base_dir": str(base_dir)})
+    except pydantic.ValidationError as exc:
+        raise DescriptionError(f"invalid robot description: {exc}") from exc
+
+
+def load_description(name_or_path: str | Path) -> RobotDescription:
+    """A built-in description by name (e.g. ``go2``) or a YAML file by path."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        builtin = DESCRIPTIONS_DIR / f"{name_or_path}.yaml"
+        if not builtin.exists():
+            known = sorted(p.stem for p in DESCRIPTIONS_DIR.glob("*.yaml"))
+            raise DescriptionError(f"unknown robot {name_or_path!r}; built-in: {known}, or pass a .yaml path")
+        path = builtin
+    if not path.exists():
+        raise DescriptionError(f"robot description {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DescriptionError(f"{path}: not valid YAML: {exc}") from exc
+    return parse_description(data, base_dir=path.parent)

@@ -1,0 +1,51 @@
+"""Shared fixtures: the robot models and the read-only shared material beside the repository."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco's renderer
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("UNIMO_SHARED", REPO.parent / "shared"))
+MENAGERIE_GO2 = SHARED / "assets" / "unitree_go2" / "scene.xml"
+MOCAP_DIR = SHARED / "data" / "ai4animation_go2"
+
+
+@pytest.fixture(scope="session")
+def go2():
+    from pipeline.robot.model import load_robot
+
+    return load_robot("go2")
+
+
+@pytest.fixture(scope="session")
+def menagerie_go2():
+    if not MENAGERIE_GO2.exists():
+        pytest.fail(f"shared material missing: {MENAGERIE_GO2} (set UNIMO_SHARED)")
+    from pipeline.robot.model import load_robot
+
+    return load_robot("go2", model_path=MENAGERIE_GO2)
+
+
+@pytest.fixture(scope="session")
+def mocap_files() -> list[Path]:
+    files = sorted(p for p in MOCAP_DIR.glob("*.txt") if p.name != "LICENSE.txt")
+    if not files:
+        pytest.fail(f"shared mocap clips missing in {MOCAP_DIR} (set UNIMO_SHARED)")
+    return files
+
+
+def random_states(robot, count: int, seed: int = 0) -> np.ndarray:
+    """Random 19-D states: any root pose, joints uniform inside their limits."""
+    rng = np.random.default_rng(seed)
+    states = np.zeros((count, 19))
+    states[:, :3] = rng.normal(scale=0.5, size=(count, 3))
+    quat = rng.normal(size=(count, 4))
+    states[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    states[:, 7:] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1], size=(count, 12))
+    return states

@@ -1,0 +1,75 @@
+"""Forward kinematics in torch equals MuJoCo's own, for the built-in and the Menagerie Go2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline import rotations as rot
+from pipeline.robot.kinematics import ForwardKinematics, mujoco_body_poses
+from tests.conftest import random_states
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def _quat_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.minimum(np.abs(a - b).max(-1), np.abs(a + b).max(-1))
+
+
+@pytest.mark.parametrize("which", ["go2", "menagerie_go2"])
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("device", DEVICES)
+def test_body_poses_match_mujoco_on_1000_random_configurations(which, dtype, device, request):
+    robot = request.getfixturevalue(which)
+    states = random_states(robot, 1000, seed=1)
+    ref_pos, ref_quat = mujoco_body_poses(robot, states)
+    fk = ForwardKinematics(robot, dtype=dtype, device=device)
+    poses = fk(torch.as_tensor(states, device=device))
+    pos, quat = poses.pos.cpu().double().numpy(), poses.quat.cpu().double().numpy()
+    tol = 1e-5 if dtype == torch.float64 else 2e-5  # float32 rounding of ~1 m coordinates
+    assert np.abs(pos - ref_pos).max() < tol
+    assert _quat_distance(quat, ref_quat).max() < 1e-4
+
+
+def test_builtin_and_menagerie_bodies_agree_within_1mm(go2, menagerie_go2):
+    assert go2.body_names == menagerie_go2.body_names
+    states = random_states(go2, 1000, seed=2)
+    ours = ForwardKinematics(go2, dtype=torch.float64)(torch.as_tensor(states)).pos
+    theirs = ForwardKinematics(menagerie_go2, dtype=torch.float64)(torch.as_tensor(states)).pos
+    assert (ours - theirs).abs().max().item() < 1e-3
+    np.testing.assert_allclose(go2.joint_limits, menagerie_go2.joint_limits, atol=1e-4)
+
+
+def test_landmarks_and_feet_are_body_points(go2):
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    state = torch.as_tensor(go2.default_state())
+    feet = fk.feet(state)
+    assert feet.shape == (4, 3)
+    # The default pose (Menagerie's "home", root at 0.27 m) puts the foot centres at floor level.
+    np.testing.assert_allclose(feet[:, 2].numpy(), 0.0, atol=0.01)
+    assert (feet[:2, 0] > 0).all() and (feet[2:, 0] < 0).all()   # FL, FR in front; RL, RR behind
+    assert (feet[[0, 2], 1] > 0).all() and (feet[[1, 3], 1] < 0).all()  # left legs at +y
+    landmarks = fk.landmarks(state)
+    assert landmarks.shape == (len(go2.description.landmarks), 3)
+    names = go2.description.landmark_names
+    assert torch.allclose(landmarks[names.index("FL_foot")], feet[0])
+    assert landmarks[names.index("head")][0] > landmarks[names.index("base_back")][0]  # head is in front
+
+
+def test_kinematics_is_differentiable(go2):
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    state = torch.tensor(random_states(go2, 3, seed=3), requires_grad=True)
+    assert torch.autograd.gradcheck(lambda s: fk.landmarks(s), (state,), eps=1e-6, atol=1e-5)
+
+
+def test_root_pose_moves_every_body_rigidly(go2):
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    state = torch.as_tensor(go2.default_state())
+    moved = state.clone()
+    turn = rot.from_axis_angle(torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64), torch.tensor(0.7, dtype=torch.float64))
+    moved[:3] += torch.tensor([1.0, -2.0, 0.5], dtype=torch.float64)
+    moved[3:7] = rot.multiply(turn, state[3:7])
+    a, b = fk(state).pos, fk(moved).pos
+    expected = rot.rotate(turn.expand(len(a), 4), a - state[:3]) + moved[:3]
+    assert torch.allclose(b, expected, atol=1e-12)
