@@ -6,4 +6,5 @@ bash infra/setup.sh dev
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-$HOME/.cache/unimo/warp}
 .venv/bin/ruff check .
+.venv/bin/ruff format --check . >/dev/null || { echo "ruff format would change files: run .venv/bin/ruff format ."; exit 1; }
 .venv/bin/python -m pytest "$@"

@@ -31,8 +31,10 @@ _COLUMNS = {  # feature → (header, format); units in the caption
     "fr_diff": ("F-R", "{:.1f}"),
     "joint_std": ("jstd", "{:.1f}"),
 }
-_CAPTION = ("dur s · yaw total ° · pitch range ° · root-Z range m · static ratio · "
-            "F-R front-rear asymmetry ° · jstd mean joint std °")
+_CAPTION = (
+    "dur s · yaw total ° · pitch range ° · root-Z range m · static ratio · "
+    "F-R front-rear asymmetry ° · jstd mean joint std °"
+)
 
 
 def _table(features: list[MotionFeatures]) -> Table:
@@ -45,8 +47,9 @@ def _table(features: list[MotionFeatures]) -> Table:
         header, fmt = _COLUMNS[key]
         table.add_column(header, justify="right", footer=fmt.format(summary.mean[key]))
     for f in features:
-        table.add_row(f.name, str(f.frames), f"{f.fps:.1f}",
-                      *(_COLUMNS[k][1].format(getattr(f, k)) for k in NUMERIC_FEATURES))
+        table.add_row(
+            f.name, str(f.frames), f"{f.fps:.1f}", *(_COLUMNS[k][1].format(getattr(f, k)) for k in NUMERIC_FEATURES)
+        )
     return table
 
 
@@ -73,11 +76,16 @@ def stats(
         err.print(f"[yellow]skipped[/yellow] {path}: {reason}")
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps({
-            "motions": [f.as_dict() for f in features],
-            "summary": summarize(features).as_dict(),
-            "skipped": failures,
-        }, indent=2))
+        json_out.write_text(
+            json.dumps(
+                {
+                    "motions": [f.as_dict() for f in features],
+                    "summary": summarize(features).as_dict(),
+                    "skipped": failures,
+                },
+                indent=2,
+            )
+        )
         err.print(f"wrote {json_out}")
     if not features:
         raise typer.Exit(1)

@@ -32,8 +32,10 @@ def info(
     """Show joints, limits, default pose, mass and landmarks of a robot."""
     robot = _load(name, model)
     d = robot.description
-    console.print(f"[bold]{d.name}[/bold]  model: {model or d.model}  anchor: {d.anchor_body}  "
-                  f"mass: {robot.model.body_subtreemass[robot.body_ids[0]]:.2f} kg  bodies: {len(robot.body_names)}")
+    console.print(
+        f"[bold]{d.name}[/bold]  model: {model or d.model}  anchor: {d.anchor_body}  "
+        f"mass: {robot.model.body_subtreemass[robot.body_ids[0]]:.2f} kg  bodies: {len(robot.body_names)}"
+    )
     joints = Table("joint", "lower", "upper", "default", "kp", "kd", title="joints (state order)")
     for k, jn in enumerate(d.joints):
         lo, hi = robot.joint_limits[k]

@@ -22,9 +22,9 @@ from pipeline.motion.motion import Motion
 from pipeline.motion.velocity import angular_velocity, linear_velocity
 
 # A frame counts as static when every joint moves slower than this and the root is nearly still.
-STATIC_JOINT_SPEED = 0.2       # rad/s
-STATIC_ROOT_SPEED = 0.05       # m/s
-STATIC_ROOT_TURN = 0.1         # rad/s
+STATIC_JOINT_SPEED = 0.2  # rad/s
+STATIC_ROOT_SPEED = 0.05  # m/s
+STATIC_ROOT_TURN = 0.1  # rad/s
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ def motion_features(motion: Motion) -> MotionFeatures:
     root_speed = np.linalg.norm(linear_velocity(motion.root_pos, motion.fps), axis=1)
     turn_rate = np.linalg.norm(angular_velocity(motion.root_quat, motion.fps), axis=1)
     static = (joint_speed < STATIC_JOINT_SPEED) & (root_speed < STATIC_ROOT_SPEED) & (turn_rate < STATIC_ROOT_TURN)
-    legs = motion.joint_pos.reshape(-1, 4, 3)   # FL, FR, RL, RR × hip, thigh, calf
+    legs = motion.joint_pos.reshape(-1, 4, 3)  # FL, FR, RL, RR × hip, thigh, calf
     front, rear = legs[:, :2].mean(axis=1), legs[:, 2:].mean(axis=1)
     return MotionFeatures(
         name=motion.name,

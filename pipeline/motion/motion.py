@@ -21,13 +21,13 @@ class MotionError(ValueError):
 
 @dataclass(frozen=True)
 class Motion:
-    states: np.ndarray            # (T, 19) float64
+    states: np.ndarray  # (T, 19) float64
     fps: float
     name: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        states = np.asarray(self.states, dtype=np.float64)
+        states = np.array(self.states, dtype=np.float64)  # own copy: freezing it must not freeze the caller's
         if states.ndim != 2 or states.shape[1] != STATE_DIM:
             raise MotionError(f"motion {self.name!r}: states must be (T, {STATE_DIM}), got {states.shape}")
         if len(states) < 1:
@@ -48,16 +48,23 @@ class Motion:
         object.__setattr__(self, "states", states)
 
     @staticmethod
-    def from_parts(root_pos: np.ndarray, root_quat_wxyz: np.ndarray, joint_pos: np.ndarray, fps: float,
-                   name: str = "", meta: dict[str, Any] | None = None) -> Motion:
+    def from_parts(
+        root_pos: np.ndarray,
+        root_quat_wxyz: np.ndarray,
+        joint_pos: np.ndarray,
+        fps: float,
+        name: str = "",
+        meta: dict[str, Any] | None = None,
+    ) -> Motion:
         """Assemble a motion; the quaternions are normalised (importers hand over rounded data)."""
         quat = np.asarray(root_quat_wxyz, dtype=np.float64)
         norms = np.linalg.norm(quat, axis=-1, keepdims=True)
         if (norms < 0.5).any() or (norms > 1.5).any():
             t = int(np.argmax((norms[:, 0] < 0.5) | (norms[:, 0] > 1.5)))
             raise MotionError(f"motion {name!r}: frame {t} has no valid root quaternion (norm {norms[t, 0]:.3f})")
-        states = np.concatenate([np.asarray(root_pos, dtype=np.float64), quat / norms,
-                                 np.asarray(joint_pos, dtype=np.float64)], axis=1)
+        states = np.concatenate(
+            [np.asarray(root_pos, dtype=np.float64), quat / norms, np.asarray(joint_pos, dtype=np.float64)], axis=1
+        )
         return Motion(states, float(fps), name, dict(meta or {}))
 
     # --- views -----------------------------------------------------------------------------------

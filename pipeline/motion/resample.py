@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from pipeline import rotations as rot
 from pipeline.motion.motion import Motion, MotionError
 

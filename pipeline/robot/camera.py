@@ -22,9 +22,9 @@ from pipeline.robot.description import CameraSpec
 class Camera:
     width: int
     height: int
-    fovy: float                    # degrees, vertical field of view
-    position: tuple[float, ...]    # (3,) world
-    rotation: tuple[float, ...]    # (9,) row-major world-from-camera matrix
+    fovy: float  # degrees, vertical field of view
+    position: tuple[float, ...]  # (3,) world
+    rotation: tuple[float, ...]  # (9,) row-major world-from-camera matrix
 
     @property
     def focal(self) -> float:
@@ -78,15 +78,22 @@ class Camera:
     def from_mujoco(model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int) -> Camera:
         cam = model.camera(name)
         return Camera(
-            width, height, float(model.cam_fovy[cam.id]),
-            tuple(float(x) for x in data.cam_xpos[cam.id]), tuple(float(x) for x in data.cam_xmat[cam.id]),
+            width,
+            height,
+            float(model.cam_fovy[cam.id]),
+            tuple(float(x) for x in data.cam_xpos[cam.id]),
+            tuple(float(x) for x in data.cam_xmat[cam.id]),
         )
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "width": self.width, "height": self.height, "fovy": self.fovy,
-            "position": list(self.position), "rotation": list(self.rotation),
-            "intrinsics": self.intrinsics().tolist(), "extrinsics": self.extrinsics().tolist(),
+            "width": self.width,
+            "height": self.height,
+            "fovy": self.fovy,
+            "position": list(self.position),
+            "rotation": list(self.rotation),
+            "intrinsics": self.intrinsics().tolist(),
+            "extrinsics": self.extrinsics().tolist(),
         }
 
     @staticmethod
@@ -94,8 +101,13 @@ class Camera:
         rotation = np.asarray(data["rotation"], dtype=float).reshape(3, 3)
         if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-5):
             raise ValueError("camera rotation is not orthonormal")
-        return Camera(int(data["width"]), int(data["height"]), float(data["fovy"]),
-                      tuple(float(x) for x in data["position"]), tuple(float(x) for x in rotation.ravel()))
+        return Camera(
+            int(data["width"]),
+            int(data["height"]),
+            float(data["fovy"]),
+            tuple(float(x) for x in data["position"]),
+            tuple(float(x) for x in rotation.ravel()),
+        )
 
 
 def look_at(position: np.ndarray, target: tuple[float, float, float] | np.ndarray) -> np.ndarray:

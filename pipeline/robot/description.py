@@ -68,8 +68,8 @@ class CameraSpec:
 
     lookat: tuple[float, float, float]
     distance: float
-    azimuth: float      # degrees
-    elevation: float    # degrees
+    azimuth: float  # degrees
+    elevation: float  # degrees
     fovy: float = 45.0  # degrees, vertical
     width: int = 832
     height: int = 480

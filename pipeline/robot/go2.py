@@ -36,18 +36,18 @@ class Inertial:
 
 
 # --- The parameter table (SI units, radians) --------------------------------------------------
-HIP_OFFSET = (0.1934, 0.0465, 0.0)        # base origin → hip abduction axis (FL; signs mirror)
-THIGH_OFFSET = (0.0, 0.0955, 0.0)         # hip → thigh pitch axis
-CALF_OFFSET = (0.0, 0.0, -0.213)          # thigh → knee axis (thigh length)
-FOOT_OFFSET = (-0.002, 0.0, -0.213)       # knee → foot sphere centre (calf length)
+HIP_OFFSET = (0.1934, 0.0465, 0.0)  # base origin → hip abduction axis (FL; signs mirror)
+THIGH_OFFSET = (0.0, 0.0955, 0.0)  # hip → thigh pitch axis
+CALF_OFFSET = (0.0, 0.0, -0.213)  # thigh → knee axis (thigh length)
+FOOT_OFFSET = (-0.002, 0.0, -0.213)  # knee → foot sphere centre (calf length)
 FOOT_RADIUS = 0.022
 
 ABDUCTION_RANGE = (-1.0472, 1.0472)
 FRONT_THIGH_RANGE = (-1.5708, 3.4907)
 REAR_THIGH_RANGE = (-0.5236, 4.5379)
 CALF_RANGE = (-2.7227, -0.83776)
-HIP_TORQUE = 23.7                          # N·m, abduction and thigh motors
-KNEE_TORQUE = 45.43                        # N·m, knee motor (geared)
+HIP_TORQUE = 23.7  # N·m, abduction and thigh motors
+KNEE_TORQUE = 45.43  # N·m, knee motor (geared)
 JOINT_DAMPING = 2.0
 JOINT_ARMATURE = 0.01
 JOINT_FRICTIONLOSS = 0.2
@@ -56,8 +56,7 @@ BASE = Inertial(6.921, (0.021112, 0.0, -0.005366), (0.02448, 0.098077, 0.107, 0.
 HIP_FL = Inertial(0.678, (-0.0054, 0.00194, -0.000105), (0.00048, 0.000884, 0.000596, -3.01e-06, 1.11e-06, -1.42e-06))
 THIGH_L = Inertial(1.152, (-0.00374, -0.0223, -0.0327), (0.00584, 0.0058, 0.00103, 8.72e-05, -0.000289, 0.000808))
 # Calf and foot are one rigid body in simulation: their combined mass and inertia.
-CALF_L = Inertial(0.241352, (0.00629595, -0.000622121, -0.141417),
-                  (0.0014901, 0.00146356, 5.31397e-05, 0.0, 0.0, 0.0))
+CALF_L = Inertial(0.241352, (0.00629595, -0.000622121, -0.141417), (0.0014901, 0.00146356, 5.31397e-05, 0.0, 0.0, 0.0))
 
 # Upper-calf collision cylinder (radius, x offset, orientation); Menagerie's FL calf is slimmer.
 CALF_UPPER_COLLISION = {
@@ -95,8 +94,8 @@ def _visual(body: mujoco.MjsBody, material: str, **kwargs: object) -> mujoco.Mjs
     return body.add_geom(group=2, contype=0, conaffinity=0, material=material, **kwargs)
 
 
-_Y_CYLINDER = [0.707107, 0.707107, 0.0, 0.0]   # cylinder axis along y
-_X_CYLINDER = [0.707107, 0.0, 0.707107, 0.0]   # cylinder axis along x
+_Y_CYLINDER = [0.707107, 0.707107, 0.0, 0.0]  # cylinder axis along y
+_X_CYLINDER = [0.707107, 0.0, 0.707107, 0.0]  # cylinder axis along x
 
 
 def build_go2_spec() -> mujoco.MjSpec:
@@ -121,10 +120,17 @@ def build_go2_spec() -> mujoco.MjSpec:
     _visual(base, "silver", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.19, 0.05, 0.045], pos=[0, 0, 0.012])
     _visual(base, "dark", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.17, 0.047, 0.014], pos=[0, 0, -0.045])
     _visual(base, "accent", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, 0.03, 0.006], pos=[-0.06, 0, 0.058])
-    _visual(base, "dark", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.05, 0.045, 0], pos=[0.262, 0, 0.01],
-            quat=_X_CYLINDER)
-    _visual(base, "silver", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.035, 0.004, 0], pos=[0.31, 0, 0.012],
-            quat=_X_CYLINDER)
+    _visual(
+        base, "dark", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.05, 0.045, 0], pos=[0.262, 0, 0.01], quat=_X_CYLINDER
+    )
+    _visual(
+        base,
+        "silver",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.035, 0.004, 0],
+        pos=[0.31, 0, 0.012],
+        quat=_X_CYLINDER,
+    )
     _visual(base, "dark", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.045, 0, 0], pos=[0.27, 0, -0.045])
     base.add_site(name="imu", pos=[-0.02557, 0, 0.04232])
 
@@ -133,51 +139,108 @@ def build_go2_spec() -> mujoco.MjSpec:
         right = leg[1] == "R"
         hip = base.add_body(name=f"{leg}_hip", pos=_mirror(HIP_OFFSET, rear, right))
         _set_inertial(hip, HIP_FL.mirrored(rear, right))
-        hip.add_joint(name=f"{leg}_hip_joint", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0],
-                      range=list(ABDUCTION_RANGE), damping=JOINT_DAMPING, armature=JOINT_ARMATURE,
-                      frictionloss=JOINT_FRICTIONLOSS)
+        hip.add_joint(
+            name=f"{leg}_hip_joint",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[1, 0, 0],
+            range=list(ABDUCTION_RANGE),
+            damping=JOINT_DAMPING,
+            armature=JOINT_ARMATURE,
+            frictionloss=JOINT_FRICTIONLOSS,
+        )
         side = -1.0 if right else 1.0
-        _collision(hip, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.046, 0.02, 0], pos=[0, side * 0.08, 0],
-                   quat=_Y_CYLINDER)
-        _visual(hip, "silver", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.046, 0.025, 0],
-                pos=[0, side * 0.075, 0], quat=_Y_CYLINDER)
-        _visual(hip, "dark", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.026, 0],
-                pos=[0, side * 0.0755, 0], quat=_Y_CYLINDER)
+        _collision(
+            hip, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.046, 0.02, 0], pos=[0, side * 0.08, 0], quat=_Y_CYLINDER
+        )
+        _visual(
+            hip,
+            "silver",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.046, 0.025, 0],
+            pos=[0, side * 0.075, 0],
+            quat=_Y_CYLINDER,
+        )
+        _visual(
+            hip,
+            "dark",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.03, 0.026, 0],
+            pos=[0, side * 0.0755, 0],
+            quat=_Y_CYLINDER,
+        )
 
         thigh = hip.add_body(name=f"{leg}_thigh", pos=_mirror(THIGH_OFFSET, False, right))
         _set_inertial(thigh, THIGH_L.mirrored(False, right))
-        thigh.add_joint(name=f"{leg}_thigh_joint", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                        range=list(REAR_THIGH_RANGE if rear else FRONT_THIGH_RANGE), damping=JOINT_DAMPING,
-                        armature=JOINT_ARMATURE, frictionloss=JOINT_FRICTIONLOSS)
-        _collision(thigh, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1065, 0.01225, 0.017], pos=[0, 0, -0.1065],
-                   quat=[0.707107, 0, 0.707107, 0])
-        _visual(thigh, "silver", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.024, 0, 0],
-                fromto=[0, 0, 0, 0, 0, -0.2])
-        _visual(thigh, "accent", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.012, 0.026, 0.05],
-                pos=[0.0, 0, -0.1])
+        thigh.add_joint(
+            name=f"{leg}_thigh_joint",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            range=list(REAR_THIGH_RANGE if rear else FRONT_THIGH_RANGE),
+            damping=JOINT_DAMPING,
+            armature=JOINT_ARMATURE,
+            frictionloss=JOINT_FRICTIONLOSS,
+        )
+        _collision(
+            thigh,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.1065, 0.01225, 0.017],
+            pos=[0, 0, -0.1065],
+            quat=[0.707107, 0, 0.707107, 0],
+        )
+        _visual(thigh, "silver", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.024, 0, 0], fromto=[0, 0, 0, 0, 0, -0.2])
+        _visual(thigh, "accent", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.012, 0.026, 0.05], pos=[0.0, 0, -0.1])
 
         calf = thigh.add_body(name=f"{leg}_calf", pos=list(CALF_OFFSET))
         _set_inertial(calf, CALF_L.mirrored(False, right))
-        calf.add_joint(name=f"{leg}_calf_joint", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                       range=list(CALF_RANGE), damping=JOINT_DAMPING, armature=JOINT_ARMATURE,
-                       frictionloss=JOINT_FRICTIONLOSS)
+        calf.add_joint(
+            name=f"{leg}_calf_joint",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            range=list(CALF_RANGE),
+            damping=JOINT_DAMPING,
+            armature=JOINT_ARMATURE,
+            frictionloss=JOINT_FRICTIONLOSS,
+        )
         radius, x, quat = CALF_UPPER_COLLISION.get(leg, CALF_UPPER_COLLISION["default"])
         _collision(calf, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[radius, 0.06, 0], pos=[x, 0, -0.06], quat=quat)
-        _collision(calf, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.011, 0.0325, 0], pos=[0.02, 0, -0.148],
-                   quat=[0.999688, 0, 0.0249974, 0])
+        _collision(
+            calf,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.011, 0.0325, 0],
+            pos=[0.02, 0, -0.148],
+            quat=[0.999688, 0, 0.0249974, 0],
+        )
         _visual(calf, "dark", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.026, 0, 0])
-        _visual(calf, "silver", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.014, 0, 0],
-                fromto=[0, 0, 0, FOOT_OFFSET[0], 0, FOOT_OFFSET[2] + 0.02])
+        _visual(
+            calf,
+            "silver",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[0.014, 0, 0],
+            fromto=[0, 0, 0, FOOT_OFFSET[0], 0, FOOT_OFFSET[2] + 0.02],
+        )
         _visual(calf, "dark", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0], pos=list(FOOT_OFFSET))
-        foot = calf.add_geom(name=leg, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0],
-                             pos=list(FOOT_OFFSET), group=3, priority=1, condim=6,
-                             friction=[0.8, 0.02, 0.01], margin=0.001)
+        foot = calf.add_geom(
+            name=leg,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[FOOT_RADIUS, 0, 0],
+            pos=list(FOOT_OFFSET),
+            group=3,
+            priority=1,
+            condim=6,
+            friction=[0.8, 0.02, 0.01],
+            margin=0.001,
+        )
         foot.solimp[:3] = [0.015, 1, 0.022]
 
     for leg in LEGS:
         for joint, limit in (("hip", HIP_TORQUE), ("thigh", HIP_TORQUE), ("calf", KNEE_TORQUE)):
-            spec.add_actuator(name=f"{leg}_{joint}", target=f"{leg}_{joint}_joint",
-                              trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrlrange=[-limit, limit], ctrllimited=True)
+            spec.add_actuator(
+                name=f"{leg}_{joint}",
+                target=f"{leg}_{joint}_joint",
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                ctrlrange=[-limit, limit],
+                ctrllimited=True,
+            )
 
     home = np.concatenate([[0, 0, STANDING_HEIGHT, 1, 0, 0, 0], np.tile(STANDING_JOINTS, 4)])
     spec.add_key(name="home", qpos=home.tolist())

@@ -25,15 +25,15 @@ _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
 @dataclass(frozen=True)
 class _Joint:
     kind: int
-    state_index: int          # column of the 19-D state (free: first of 7)
+    state_index: int  # column of the 19-D state (free: first of 7)
     axis: tuple[float, ...]
     anchor: tuple[float, ...]
-    ref: float                # qpos0 of this joint
+    ref: float  # qpos0 of this joint
 
 
 @dataclass
 class BodyPoses:
-    pos: torch.Tensor   # (..., nbody, 3) world
+    pos: torch.Tensor  # (..., nbody, 3) world
     quat: torch.Tensor  # (..., nbody, 4) world, w x y z
 
 
@@ -59,8 +59,9 @@ class ForwardKinematics(torch.nn.Module):
                     column = state_column[j]
                 else:
                     raise ValueError(f"joint {m.joint(j).name!r}: only free, hinge and slide joints are supported")
-                joints.append(_Joint(kind, column, tuple(m.jnt_axis[j]), tuple(m.jnt_pos[j]),
-                                     float(m.qpos0[m.jnt_qposadr[j]])))
+                joints.append(
+                    _Joint(kind, column, tuple(m.jnt_axis[j]), tuple(m.jnt_pos[j]), float(m.qpos0[m.jnt_qposadr[j]]))
+                )
             self._joints.append(joints)
         self.register_buffer("local_pos", torch.as_tensor(m.body_pos[robot.body_ids], dtype=dtype, device=device))
         self.register_buffer("local_quat", torch.as_tensor(m.body_quat[robot.body_ids], dtype=dtype, device=device))
@@ -105,7 +106,8 @@ class ForwardKinematics(torch.nn.Module):
 
     def points(self, poses: BodyPoses, body: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
         """World positions (..., K, 3) of body-fixed points."""
-        return poses.pos[..., body, :] + rot.rotate(poses.quat[..., body, :], offset.expand(*poses.pos.shape[:-2], -1, -1))
+        offset = offset.expand(*poses.pos.shape[:-2], -1, -1)
+        return poses.pos[..., body, :] + rot.rotate(poses.quat[..., body, :], offset)
 
     def landmarks(self, state: torch.Tensor) -> torch.Tensor:
         """World positions (..., K, 3) of the description's 2D-keypoint landmarks."""

@@ -16,7 +16,6 @@ import numpy as np
 
 from pipeline.robot import scene
 from pipeline.robot.camera import Camera
-from pipeline.robot.go2 import build_go2_spec
 from pipeline.robot.description import (
     NUM_JOINTS,
     BodyPoint,
@@ -24,6 +23,7 @@ from pipeline.robot.description import (
     RobotDescription,
     load_description,
 )
+from pipeline.robot.go2 import build_go2_spec
 
 STATE_DIM = 7 + NUM_JOINTS
 
@@ -103,8 +103,7 @@ class Robot:
         for point in (*d.landmarks, *d.feet):
             if point.body not in self.body_names:
                 raise DescriptionError(f"{point.name!r} is defined on body {point.body!r}, not in the robot")
-        extra = [m.joint(j).name for j in range(m.njnt)
-                 if m.jnt_bodyid[j] in subtree and j not in ids and j != free[0]]
+        extra = [m.joint(j).name for j in range(m.njnt) if m.jnt_bodyid[j] in subtree and j not in ids and j != free[0]]
         if extra:
             raise DescriptionError(f"model has joints the description does not list: {extra}")
 
@@ -119,14 +118,14 @@ class Robot:
     def state_to_qpos(self, state: np.ndarray) -> np.ndarray:
         state = np.asarray(state, dtype=np.float64)
         qpos = np.broadcast_to(self.model.qpos0, (*state.shape[:-1], self.model.nq)).copy()
-        qpos[..., self.root_qpos_adr:self.root_qpos_adr + 7] = state[..., :7]
+        qpos[..., self.root_qpos_adr : self.root_qpos_adr + 7] = state[..., :7]
         qpos[..., self.joint_qpos_adr] = state[..., 7:]
         return qpos
 
     def qpos_to_state(self, qpos: np.ndarray) -> np.ndarray:
         qpos = np.asarray(qpos, dtype=np.float64)
         return np.concatenate(
-            [qpos[..., self.root_qpos_adr:self.root_qpos_adr + 7], qpos[..., self.joint_qpos_adr]], axis=-1
+            [qpos[..., self.root_qpos_adr : self.root_qpos_adr + 7], qpos[..., self.joint_qpos_adr]], axis=-1
         )
 
     def default_state(self) -> np.ndarray:

@@ -21,29 +21,60 @@ def _has_floor(spec: mujoco.MjSpec) -> bool:
 
 
 def add_floor(spec: mujoco.MjSpec) -> None:
-    spec.add_texture(name="unimo_floor", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
-                     rgb1=[0.16, 0.19, 0.23], rgb2=[0.11, 0.13, 0.16], mark=mujoco.mjtMark.mjMARK_EDGE,
-                     markrgb=[0.35, 0.38, 0.42])
+    spec.add_texture(
+        name="unimo_floor",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=256,
+        height=256,
+        rgb1=[0.16, 0.19, 0.23],
+        rgb2=[0.11, 0.13, 0.16],
+        mark=mujoco.mjtMark.mjMARK_EDGE,
+        markrgb=[0.35, 0.38, 0.42],
+    )
     material = spec.add_material(name="unimo_floor", reflectance=0.25, texrepeat=[6, 6], texuniform=True)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "unimo_floor"
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-                            material="unimo_floor", condim=3, friction=[1.0, 0.005, 0.0001])
+    spec.worldbody.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        material="unimo_floor",
+        condim=3,
+        friction=[1.0, 0.005, 0.0001],
+    )
 
 
 def add_sky(spec: mujoco.MjSpec) -> None:
-    spec.add_texture(name="unimo_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=1536,
-                     rgb1=[0.42, 0.47, 0.53], rgb2=[0.08, 0.09, 0.11])
+    spec.add_texture(
+        name="unimo_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        width=256,
+        height=1536,
+        rgb1=[0.42, 0.47, 0.53],
+        rgb2=[0.08, 0.09, 0.11],
+    )
 
 
 def add_lights(spec: mujoco.MjSpec) -> None:
-    spec.worldbody.add_light(name="key", pos=[1.5, 1.0, 3.0], dir=[-0.45, -0.3, -0.85], castshadow=False,
-                             diffuse=[0.65, 0.65, 0.65], specular=[0.4, 0.4, 0.4],
-                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    spec.worldbody.add_light(name="fill", pos=[-1.5, -1.0, 2.5], dir=[0.5, 0.35, -0.8], castshadow=False,
-                             diffuse=[0.3, 0.3, 0.32], specular=[0.1, 0.1, 0.1],
-                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    spec.worldbody.add_light(
+        name="key",
+        pos=[1.5, 1.0, 3.0],
+        dir=[-0.45, -0.3, -0.85],
+        castshadow=False,
+        diffuse=[0.65, 0.65, 0.65],
+        specular=[0.4, 0.4, 0.4],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+    )
+    spec.worldbody.add_light(
+        name="fill",
+        pos=[-1.5, -1.0, 2.5],
+        dir=[0.5, 0.35, -0.8],
+        castshadow=False,
+        diffuse=[0.3, 0.3, 0.32],
+        specular=[0.1, 0.1, 0.1],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+    )
 
 
 def add_camera(spec: mujoco.MjSpec, camera: Camera, name: str = CANONICAL_CAMERA) -> None:

@@ -55,8 +55,9 @@ def to_urdf(robot: Robot) -> str:
         _origin(inertial, m.body_ipos[b], m.body_iquat[b])
         ET.SubElement(inertial, "mass", value=f"{m.body_mass[b]:.9g}")
         ixx, iyy, izz = m.body_inertia[b]
-        ET.SubElement(inertial, "inertia", ixx=f"{ixx:.9g}", iyy=f"{iyy:.9g}", izz=f"{izz:.9g}",
-                      ixy="0", ixz="0", iyz="0")
+        ET.SubElement(
+            inertial, "inertia", ixx=f"{ixx:.9g}", iyy=f"{iyy:.9g}", izz=f"{izz:.9g}", ixy="0", ixz="0", iyz="0"
+        )
         for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
             if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
                 continue  # visual only
@@ -79,7 +80,11 @@ def to_urdf(robot: Robot) -> str:
             if m.actuator_trnid[a, 0] == j:
                 effort = float(np.abs(m.actuator_ctrlrange[a]).max())
         ET.SubElement(joint, "limit", lower=f"{lo:.9g}", upper=f"{hi:.9g}", effort=f"{effort:.9g}", velocity="30")
-        ET.SubElement(joint, "dynamics", damping=f"{m.dof_damping[m.jnt_dofadr[j]]:.9g}",
-                      friction=f"{m.dof_frictionloss[m.jnt_dofadr[j]]:.9g}")
+        ET.SubElement(
+            joint,
+            "dynamics",
+            damping=f"{m.dof_damping[m.jnt_dofadr[j]]:.9g}",
+            friction=f"{m.dof_frictionloss[m.jnt_dofadr[j]]:.9g}",
+        )
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")

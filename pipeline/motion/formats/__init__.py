@@ -85,5 +85,9 @@ def write_motion(motion: Motion, path: str | Path, fmt: MotionFormat, robot: Rob
 
 
 __all__ = [
-    "MOTION_SUFFIXES", "MotionFormat", "find_motion_files", "read_motions", "write_motion",
+    "MOTION_SUFFIXES",
+    "MotionFormat",
+    "find_motion_files",
+    "read_motions",
+    "write_motion",
 ]

@@ -39,8 +39,14 @@ def load_frames(path: str | Path) -> tuple[np.ndarray, float]:
 def read_ai4animation(path: str | Path) -> Motion:
     frames, frame_duration = load_frames(path)
     quat = rot.np_apply(rot.xyzw_to_wxyz, frames[:, 3:7])
-    return Motion.from_parts(frames[:, 0:3], quat, frames[:, 7:19], 1.0 / frame_duration, name=Path(path).stem,
-                             meta={"source_format": "ai4animation", "source": Path(path).name})
+    return Motion.from_parts(
+        frames[:, 0:3],
+        quat,
+        frames[:, 7:19],
+        1.0 / frame_duration,
+        name=Path(path).stem,
+        meta={"source_format": "ai4animation", "source": Path(path).name},
+    )
 
 
 def foot_positions_local(path: str | Path) -> np.ndarray:

@@ -24,10 +24,15 @@ def write_beyondmimic(motion: Motion, robot: Robot, path: str | Path) -> Path:
     bodies = body_trajectory(motion, robot)
     with path.open("wb") as fh:
         np.savez(
-            fh, fps=np.array([motion.fps]), joint_pos=motion.joint_pos.astype(np.float32),
-            joint_vel=joint_velocity(motion).astype(np.float32), body_pos_w=bodies.pos.astype(np.float32),
-            body_quat_w=bodies.quat.astype(np.float32), body_lin_vel_w=bodies.lin_vel.astype(np.float32),
-            body_ang_vel_w=bodies.ang_vel.astype(np.float32), body_names=np.array(robot.body_names),
+            fh,
+            fps=np.array([motion.fps]),
+            joint_pos=motion.joint_pos.astype(np.float32),
+            joint_vel=joint_velocity(motion).astype(np.float32),
+            body_pos_w=bodies.pos.astype(np.float32),
+            body_quat_w=bodies.quat.astype(np.float32),
+            body_lin_vel_w=bodies.lin_vel.astype(np.float32),
+            body_ang_vel_w=bodies.ang_vel.astype(np.float32),
+            body_names=np.array(robot.body_names),
             joint_names=np.array(robot.description.joints),
         )
     return path
@@ -51,6 +56,11 @@ def read_beyondmimic(path: str | Path, anchor_body: str = "base") -> Motion:
         joint_pos = data["joint_pos"]
         if joint_pos.ndim != 2 or joint_pos.shape[1] != 12:
             raise MotionError(f"{path}: joint_pos must be (T, 12), got {joint_pos.shape}")
-        return Motion.from_parts(data["body_pos_w"][:, anchor], data["body_quat_w"][:, anchor], joint_pos,
-                                 float(np.ravel(data["fps"])[0]), name=Path(path).stem,
-                                 meta={"source_format": "beyondmimic"})
+        return Motion.from_parts(
+            data["body_pos_w"][:, anchor],
+            data["body_quat_w"][:, anchor],
+            joint_pos,
+            float(np.ravel(data["fps"])[0]),
+            name=Path(path).stem,
+            meta={"source_format": "beyondmimic"},
+        )

@@ -17,8 +17,12 @@ def write_native(motion: Motion, path: str | Path, joint_names: tuple[str, ...] 
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:
         np.savez_compressed(
-            fh, format=np.array(FORMAT_TAG), states=motion.states, fps=np.array(motion.fps),
-            name=np.array(motion.name), joint_names=np.array(joint_names, dtype=str),
+            fh,
+            format=np.array(FORMAT_TAG),
+            states=motion.states,
+            fps=np.array(motion.fps),
+            name=np.array(motion.name),
+            joint_names=np.array(joint_names, dtype=str),
             meta=np.array(json.dumps(motion.meta, sort_keys=True)),
         )
     return path

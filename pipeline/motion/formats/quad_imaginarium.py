@@ -19,9 +19,13 @@ from pipeline.motion.motion import Motion, MotionError
 from pipeline.robot.model import Robot
 
 _ALLOWED = {
-    ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"), ("collections", "OrderedDict"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("collections", "OrderedDict"),
 }
 
 
@@ -38,7 +42,7 @@ def pose_axis_angle(motion: Motion, robot: Robot) -> np.ndarray:
     out[:, robot.anchor_index] = rot.np_apply(rot.log, motion.root_quat)
     body_index = {int(b): i for i, b in enumerate(robot.body_ids)}
     for k, joint in enumerate(robot.joint_ids):
-        out[:, body_index[int(m.jnt_bodyid[joint])]] = m.jnt_axis[joint] * motion.joint_pos[:, k:k + 1]
+        out[:, body_index[int(m.jnt_bodyid[joint])]] = m.jnt_axis[joint] * motion.joint_pos[:, k : k + 1]
     return out
 
 
@@ -78,6 +82,7 @@ def read_quad_imaginarium(path: str | Path) -> list[Motion]:
             raise MotionError(f"{path}: clip {name!r} lacks root_trans_offset/root_rot/dof: {exc}") from exc
         if dof.ndim != 2 or dof.shape[1] != 12:
             raise MotionError(f"{path}: clip {name!r}: dof must be (T, 12), got {dof.shape}")
-        motions.append(Motion.from_parts(root, quat, dof, fps, name=str(name),
-                                         meta={"source_format": "quad_imaginarium"}))
+        motions.append(
+            Motion.from_parts(root, quat, dof, fps, name=str(name), meta={"source_format": "quad_imaginarium"})
+        )
     return motions

@@ -20,9 +20,15 @@ def _with_markers(robot: Robot) -> Robot:
     """A copy of the robot with a tiny sphere on every landmark, in a geom group of its own."""
     spec = robot.spec.copy()
     for lm in robot.description.landmarks:
-        spec.body(lm.body).add_geom(name=f"marker_{lm.name}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                                    size=[0.006, 0, 0], pos=list(lm.offset), group=MARKER_GROUP,
-                                    contype=0, conaffinity=0)
+        spec.body(lm.body).add_geom(
+            name=f"marker_{lm.name}",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[0.006, 0, 0],
+            pos=list(lm.offset),
+            group=MARKER_GROUP,
+            contype=0,
+            conaffinity=0,
+        )
     return Robot(robot.description, spec)
 
 
@@ -30,7 +36,7 @@ def _rendered_centroids(robot: Robot, state: np.ndarray, camera: Camera) -> dict
     data = robot.new_data(state)
     option = mujoco.MjvOption()
     option.geomgroup[:] = 0
-    option.geomgroup[MARKER_GROUP] = 1   # markers only, so none hides behind the robot
+    option.geomgroup[MARKER_GROUP] = 1  # markers only, so none hides behind the robot
     with mujoco.Renderer(robot.model, camera.height, camera.width) as renderer:
         renderer.enable_segmentation_rendering()
         renderer.update_scene(data, camera=CANONICAL_CAMERA, scene_option=option)
@@ -47,8 +53,9 @@ def _rendered_centroids(robot: Robot, state: np.ndarray, camera: Camera) -> dict
 @pytest.mark.parametrize("which", ["go2", "menagerie_go2"])
 def test_projected_landmarks_land_within_2px_of_rendered_markers(which, request):
     robot = _with_markers(request.getfixturevalue(which))
-    camera = Camera.from_mujoco(robot.model, robot.new_data(), CANONICAL_CAMERA,
-                                robot.description.camera.width, robot.description.camera.height)
+    camera = Camera.from_mujoco(
+        robot.model, robot.new_data(), CANONICAL_CAMERA, robot.description.camera.width, robot.description.camera.height
+    )
     fk = ForwardKinematics(robot, dtype=torch.float64)
     states = random_states(robot, 4, seed=5)
     states[:, :3] = robot.default_state()[:3] + np.array([0.05, -0.05, 0.05])  # keep the robot in view
@@ -73,7 +80,7 @@ def test_camera_from_spec_matches_the_compiled_scene_camera(go2):
 
 def test_opencv_intrinsics_and_extrinsics_agree_with_project(go2):
     camera = go2.canonical_camera
-    points = np.random.default_rng(0).normal(scale=0.3, size=(50, 3)) + [0, 0, 0.25]
+    points = np.random.default_rng(0).normal(scale=0.3, size=(50, 3)) + np.array([0, 0, 0.25])
     rt = camera.extrinsics()
     cam = points @ rt[:, :3].T + rt[:, 3]
     uvw = cam @ camera.intrinsics().T

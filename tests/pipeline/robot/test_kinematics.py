@@ -48,7 +48,7 @@ def test_landmarks_and_feet_are_body_points(go2):
     assert feet.shape == (4, 3)
     # The default pose (Menagerie's "home", root at 0.27 m) puts the foot centres at floor level.
     np.testing.assert_allclose(feet[:, 2].numpy(), 0.0, atol=0.01)
-    assert (feet[:2, 0] > 0).all() and (feet[2:, 0] < 0).all()   # FL, FR in front; RL, RR behind
+    assert (feet[:2, 0] > 0).all() and (feet[2:, 0] < 0).all()  # FL, FR in front; RL, RR behind
     assert (feet[[0, 2], 1] > 0).all() and (feet[[1, 3], 1] < 0).all()  # left legs at +y
     landmarks = fk.landmarks(state)
     assert landmarks.shape == (len(go2.description.landmarks), 3)
@@ -67,7 +67,8 @@ def test_root_pose_moves_every_body_rigidly(go2):
     fk = ForwardKinematics(go2, dtype=torch.float64)
     state = torch.as_tensor(go2.default_state())
     moved = state.clone()
-    turn = rot.from_axis_angle(torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64), torch.tensor(0.7, dtype=torch.float64))
+    z = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    turn = rot.from_axis_angle(z, torch.tensor(0.7, dtype=torch.float64))
     moved[:3] += torch.tensor([1.0, -2.0, 0.5], dtype=torch.float64)
     moved[3:7] = rot.multiply(turn, state[3:7])
     a, b = fk(state).pos, fk(moved).pos

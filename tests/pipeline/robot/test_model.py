@@ -54,8 +54,9 @@ def _collision_primitives(robot) -> list[tuple]:
     for b in robot.body_ids:
         for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
             if m.geom_contype[g] or m.geom_conaffinity[g]:
-                out.append((m.body(b).name, int(m.geom_type[g]), *np.round(m.geom_size[g], 4),
-                            *np.round(m.geom_pos[g], 4)))
+                out.append(
+                    (m.body(b).name, int(m.geom_type[g]), *np.round(m.geom_size[g], 4), *np.round(m.geom_pos[g], 4))
+                )
     return sorted(out)
 
 

@@ -1,0 +1,65 @@
+"""The ``unimo`` command line, run as a user would (a real subprocess for the README command)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+from typer.testing import CliRunner
+
+from api.cli.main import app
+from pipeline.motion.formats import read_motions
+from tests.conftest import MOCAP_DIR, REPO
+
+runner = CliRunner()
+
+
+def test_motion_stats_over_the_mocap_folder_prints_a_table_and_writes_json(tmp_path, mocap_files):
+    out = tmp_path / "stats.json"
+    result = runner.invoke(app, ["motion", "stats", str(MOCAP_DIR), "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "trot1" in result.stdout and "mean (6)" in result.stdout
+    report = json.loads(out.read_text())
+    assert [m["name"] for m in report["motions"]] == [p.stem for p in mocap_files]
+    assert report["summary"]["count"] == 6 and report["skipped"] == {}
+    assert report["summary"]["mean"]["yaw_total"] > 0
+
+
+def test_motion_stats_reports_bad_files_without_hiding_good_ones(tmp_path, mocap_files):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"junk")
+    result = runner.invoke(app, ["motion", "stats", str(mocap_files[0]), str(bad)])
+    assert result.exit_code == 0
+    assert mocap_files[0].stem in result.stdout and "skipped" in result.stderr and "broken.npz" in result.stderr
+    result = runner.invoke(app, ["motion", "stats", str(bad)])
+    assert result.exit_code == 1
+
+
+def test_motion_convert_resamples_to_50hz_and_writes_beyondmimic(tmp_path, mocap_files):
+    target = tmp_path / "trot.npz"
+    args = ["motion", "convert", str(mocap_files[-1]), str(target), "--to", "beyondmimic", "--fps", "50"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    (motion,) = read_motions(target)
+    assert motion.fps == 50.0
+    assert np.load(target)["body_pos_w"].shape[1] == 13
+
+
+def test_robot_info_and_export(tmp_path):
+    result = runner.invoke(app, ["robot", "info"])
+    assert result.exit_code == 0 and "FL_calf_joint" in result.stdout and "landmarks" in result.stdout
+    out = tmp_path / "go2_scene.xml"
+    assert runner.invoke(app, ["robot", "export", str(out)]).exit_code == 0
+    import mujoco
+
+    assert mujoco.MjModel.from_xml_path(str(out)).nq == 19
+
+
+def test_the_installed_entry_point_runs():
+    exe = REPO / ".venv" / "bin" / "unimo"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "api.cli.main"]
+    result = subprocess.run([*cmd, "motion", "stats", str(MOCAP_DIR)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "pace1" in result.stdout
