@@ -76,7 +76,8 @@ def find_motion_files(paths: list[Path]) -> list[Path]:
 
 def write_motion(motion: Motion, path: str | Path, fmt: MotionFormat, robot: Robot) -> Path:
     if fmt is MotionFormat.NATIVE:
-        return write_native(motion, path, robot.description.joints)
+        write_native(motion, path, robot.description.joints)
+        return Path(path)
     if fmt is MotionFormat.BEYONDMIMIC:
         return write_beyondmimic(motion, robot, path)
     if fmt is MotionFormat.QUAD_IMAGINARIUM:

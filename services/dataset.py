@@ -1,0 +1,137 @@
+"""The dataset store: every accepted motion written exactly once, keyed by motion id.
+
+Layout (a plain folder, readable without unimo):
+
+    motions/m00000042.npz   the motion (unimo.motion/1, 50 Hz) with its language annotations in meta
+    rows/m00000042.json     its index row: ids, prompt, instruction, duration, gate metrics
+    index.parquet           all rows, rebuilt atomically from rows/
+    meta/info.json          format, robot, fps, state layout, count
+
+A write never replaces an existing motion: the file appears with an atomic no-overwrite link, so two
+racing writers (a retried try and a zombie) leave one copy.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.motion import Motion
+from pipeline.motion.formats.native import read_native, write_native
+from services.artifacts import motion_key
+
+FORMAT = "unimo.dataset/1"
+STATE_LAYOUT = "root_pos xyz (3), root_quat w x y z (4), joints FL FR RL RR x (hip, thigh, calf) (12)"
+
+
+def _link_new(src: Path, dst: Path) -> bool:
+    """Give `src` the name `dst` unless `dst` exists; True if this call created it."""
+    try:
+        os.link(src, dst)
+        return True
+    except FileExistsError:
+        return False
+    finally:
+        src.unlink(missing_ok=True)
+
+
+class DatasetStore:
+    def __init__(self, root: str | Path, robot: str = "go2", fps: float = 50.0):
+        self.root = Path(root)
+        self.robot, self.fps = robot, fps
+        for sub in ("motions", "rows", "meta"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+
+    def motion_path(self, motion_id: int) -> Path:
+        return self.root / "motions" / f"{motion_key(motion_id)}.npz"
+
+    def _row_path(self, motion_id: int) -> Path:
+        return self.root / "rows" / f"{motion_key(motion_id)}.json"
+
+    def contains(self, motion_id: int) -> bool:
+        return self.motion_path(motion_id).exists()
+
+    def write(self, motion_id: int, motion: Motion, row: dict[str, Any]) -> bool:
+        """Add an accepted motion; False (and nothing changed) if it is already in the dataset."""
+        with tempfile.NamedTemporaryFile(dir=self.root / "motions", suffix=".tmp", delete=False) as fh:
+            tmp_motion = Path(fh.name)
+        write_native(motion, tmp_motion)
+        created = _link_new(tmp_motion, self.motion_path(motion_id))
+        row_path = self._row_path(motion_id)
+        if not row_path.exists():  # also mends a writer that died between the two files
+            full_row = {"motion_id": motion_id, "file": f"motions/{motion_key(motion_id)}.npz", **row}
+            with tempfile.NamedTemporaryFile("w", dir=self.root / "rows", suffix=".tmp", delete=False) as fh:
+                json.dump(full_row, fh, sort_keys=True, default=str)
+                tmp_row = Path(fh.name)
+            _link_new(tmp_row, row_path)
+        return created
+
+    def remove(self, motion_id: int) -> None:
+        """Undo a write whose acceptance did not commit."""
+        self.motion_path(motion_id).unlink(missing_ok=True)
+        self._row_path(motion_id).unlink(missing_ok=True)
+
+    def motion_ids(self) -> list[int]:
+        return sorted(int(p.stem[1:]) for p in (self.root / "motions").glob("m*.npz"))
+
+    def prune(self, keep: Iterable[int]) -> list[int]:
+        """Remove entries not in `keep` (accepted ids); returns what was removed."""
+        keep_set = set(keep)
+        removed = [i for i in self.motion_ids() if i not in keep_set]
+        for motion_id in removed:
+            self.remove(motion_id)
+        return removed
+
+    def read(self, motion_id: int) -> Motion:
+        return read_native(self.motion_path(motion_id))
+
+    def rows(self) -> list[dict[str, Any]]:
+        return [json.loads(p.read_text()) for p in sorted((self.root / "rows").glob("m*.json"))]
+
+    @contextmanager
+    def _lock(self):
+        with (self.root / "meta" / ".lock").open("w") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            yield
+
+    def refresh_index(self) -> int:
+        """Rebuild index.parquet and meta/info.json from the rows; returns the row count."""
+        with self._lock():
+            rows = self.rows()
+            flat = [
+                {k: (json.dumps(v, sort_keys=True) if isinstance(v, dict | list) else v) for k, v in r.items()}
+                for r in rows
+            ]
+            table = pa.Table.from_pylist(flat) if flat else pa.table({"motion_id": pa.array([], pa.int64())})
+            tmp = self.root / "index.parquet.tmp"
+            pq.write_table(table, tmp)
+            tmp.replace(self.root / "index.parquet")
+            info = {
+                "format": FORMAT,
+                "robot": self.robot,
+                "fps": self.fps,
+                "state_layout": STATE_LAYOUT,
+                "count": len(rows),
+                "total_seconds": sum(float(r.get("duration", 0.0)) for r in rows),
+                "updated_at": datetime.now(UTC).isoformat(),
+            }
+            tmp_info = self.root / "meta" / "info.json.tmp"
+            tmp_info.write_text(json.dumps(info, indent=2))
+            tmp_info.replace(self.root / "meta" / "info.json")
+            return len(rows)
+
+    def info(self) -> dict[str, Any]:
+        path = self.root / "meta" / "info.json"
+        if not path.exists():
+            self.refresh_index()
+        return json.loads(path.read_text())

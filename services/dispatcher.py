@@ -1,0 +1,269 @@
+"""The dispatcher: claim ready work → submit to Ray → wait → record → move motions on.
+
+One loop, synchronous and restartable. What it holds in memory (the in-flight refs) is only a cache
+of what the SQL record already says: if the process dies, its leases run out and any dispatcher's
+reconciler re-queues those tries. Work is at-least-once; recording is exactly-once (compare-and-set).
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import ray
+import structlog
+from sqlalchemy import select
+
+from services import records
+from services.artifacts import ArtifactStore, run_prefix
+from services.db import Database
+from services.lifecycle import MotionState, RunState, validate_pipeline
+from services.models import Batch, Motion, Prompt, StageRun
+from services.settings import Settings
+from workers.contract import StageContext, StageResult, StageSpec
+from workers.runtime import StageRunner
+
+log = structlog.get_logger("unimo.dispatcher")
+
+# Called when a motion passes its last stage, before the acceptance commits: writes the dataset entry.
+AcceptHook = Callable[[Motion, Prompt, dict[str, str], dict[str, dict[str, Any]]], None]
+UndoHook = Callable[[int], None]
+
+
+@dataclass
+class _InFlight:
+    run_id: int
+    motion_id: int
+    batch_id: int
+    stage: str
+    ref: ray.ObjectRef
+
+
+class Dispatcher:
+    def __init__(
+        self,
+        db: Database,
+        specs: Sequence[StageSpec],
+        artifacts: ArtifactStore,
+        settings: Settings,
+        on_accept: AcceptHook | None = None,
+        on_accept_undo: UndoHook | None = None,
+        name: str | None = None,
+    ):
+        self.db = db
+        self.pipeline = validate_pipeline([s.stage for s in specs])
+        self.runner = StageRunner(list(specs))
+        self.artifacts = artifacts
+        self.settings = settings
+        self.on_accept = on_accept
+        self.on_accept_undo = on_accept_undo
+        self.name = name or f"dispatcher-{uuid.uuid4().hex[:8]}"
+        self.in_flight: dict[ray.ObjectRef, _InFlight] = {}
+        self._last_heartbeat = 0.0
+        self._last_reconcile = 0.0
+        self._stopped = False
+        self.log = log.bind(dispatcher=self.name)
+
+    # --- one iteration -------------------------------------------------------------------------
+    def step(self, wait_s: float | None = None) -> int:
+        """Reconcile if due, start pending motions, fill free slots, wait a little, record results.
+        Returns the number of tries recorded."""
+        now = time.monotonic()
+        if now - self._last_reconcile >= self.settings.reconcile_s:
+            self.reconcile()
+        self._cancel_abandoned()
+        self._fill()
+        recorded = self._collect(self.settings.poll_s if wait_s is None else wait_s)
+        if time.monotonic() - self._last_heartbeat >= self.settings.heartbeat_s:
+            self._heartbeat()
+        return recorded
+
+    def reconcile(self) -> int:
+        s = self.settings
+        with self.db.session() as session:
+            expired = records.expire_leases(
+                session, self.pipeline, s.max_attempts, s.retry_backoff_s, s.retry_backoff_max_s
+            )
+        self._last_reconcile = time.monotonic()
+        if expired:
+            self.log.info("leases_expired", count=expired)
+        return expired
+
+    def _fill(self) -> None:
+        free = self.settings.max_in_flight - len(self.in_flight)
+        if free <= 0:
+            return
+        with self.db.session() as session:
+            records.start_pending(session, self.pipeline, limit=max(free * 2, 16))
+        with self.db.session() as session:
+            runs = records.claim_runs(session, self.name, free, self.settings.lease_s)
+            contexts = [self._context(session, run) for run in runs]
+        for run, ctx in zip(runs, contexts, strict=True):
+            ref = self.runner.submit(ctx)
+            self.in_flight[ref] = _InFlight(run.id, run.motion_id, ctx.batch_id, run.stage, ref)
+            self.log.debug("submitted", motion=run.motion_id, stage=run.stage, attempt=run.attempt)
+
+    def _context(self, session, run: StageRun) -> StageContext:
+        motion = session.get(Motion, run.motion_id)
+        batch = session.get(Batch, motion.batch_id)
+        prompt = session.get(Prompt, motion.prompt_id)
+        stage_settings = (batch.settings or {}).get("stages", {}).get(run.stage, {})
+        return StageContext(
+            motion_id=motion.id,
+            batch_id=batch.id,
+            stage=run.stage,
+            attempt=run.attempt,
+            prompt=prompt.text,
+            prompt_details={**(prompt.details or {}), "candidate": motion.candidate},
+            settings=stage_settings,
+            inputs=records.stage_inputs(session, motion.id),
+            artifacts_url=self.artifacts.url,
+            output_prefix=run_prefix(motion.id, run.stage, run.attempt),
+        )
+
+    def _collect(self, wait_s: float) -> int:
+        if not self.in_flight:
+            if wait_s > 0:
+                time.sleep(min(wait_s, 0.05))
+            return 0
+        ready, _ = ray.wait(list(self.in_flight), num_returns=len(self.in_flight), timeout=wait_s)
+        for ref in ready:
+            item = self.in_flight.pop(ref)
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.TaskCancelledError:
+                continue  # its motion was cancelled; the record already says so
+            except Exception as exc:
+                self._record_failure(item, _describe(exc))
+                continue
+            self._record_result(item, result)
+        return len(ready)
+
+    def _record_failure(self, item: _InFlight, error: str) -> None:
+        s = self.settings
+        with self.db.session() as session:
+            recorded = records.record_failure(
+                session,
+                self.pipeline,
+                item.run_id,
+                self.name,
+                error,
+                s.max_attempts,
+                s.retry_backoff_s,
+                s.retry_backoff_max_s,
+            )
+        self.log.warning(
+            "try_failed",
+            motion=item.motion_id,
+            stage=item.stage,
+            recorded=recorded,
+            error=error.splitlines()[0][:200] if error else "",
+        )
+
+    def _record_result(self, item: _InFlight, result: StageResult) -> None:
+        last_stage = item.stage == self.pipeline[-1]
+        accept = last_stage and result.passed and self.on_accept is not None
+        try:
+            with self.db.session() as session:
+                if accept:
+                    motion = session.get(Motion, item.motion_id)
+                    if motion is None or motion.state != item.stage:
+                        return
+                    outputs = {**records.stage_inputs(session, item.motion_id), **result.outputs}
+                    metrics = {r.stage: r.metrics for r in motion.runs if r.state == RunState.SUCCEEDED}
+                    metrics[item.stage] = result.metrics
+                    self.on_accept(motion, session.get(Prompt, motion.prompt_id), outputs, metrics)
+                state = records.record_success(
+                    session,
+                    self.pipeline,
+                    item.run_id,
+                    self.name,
+                    result.passed,
+                    result.outputs,
+                    result.metrics,
+                    result.reason,
+                    result.worker,
+                )
+                if accept and state != MotionState.ACCEPTED:
+                    raise _Discard()
+        except _Discard:
+            if self.on_accept_undo is not None:
+                self.on_accept_undo(item.motion_id)
+            return
+        except Exception as exc:  # a hook or the record failed: undo the dataset write, retry the try
+            if accept and self.on_accept_undo is not None:
+                self.on_accept_undo(item.motion_id)
+            self._record_failure(item, _describe(exc))
+            return
+        self.log.debug("recorded", motion=item.motion_id, stage=item.stage, state=str(state))
+
+    def _heartbeat(self) -> None:
+        run_ids = [i.run_id for i in self.in_flight.values()]
+        with self.db.session() as session:
+            records.renew_leases(session, self.name, run_ids, self.settings.lease_s)
+        self._last_heartbeat = time.monotonic()
+
+    def _cancel_abandoned(self) -> None:
+        """Stop Ray work whose motion was cancelled (or whose lease another dispatcher took over)."""
+        if not self.in_flight:
+            return
+        run_ids = {i.run_id: ref for ref, i in self.in_flight.items()}
+        with self.db.session() as session:
+            running = set(
+                session.scalars(
+                    select(StageRun.id).where(
+                        StageRun.id.in_(run_ids), StageRun.state == RunState.RUNNING, StageRun.dispatcher == self.name
+                    )
+                ).all()
+            )
+        for run_id, ref in run_ids.items():
+            if run_id not in running:
+                ray.cancel(ref, force=False)
+                self.in_flight.pop(ref, None)
+
+    # --- running ---------------------------------------------------------------------------------
+    def run(
+        self, batch_id: int | None = None, timeout_s: float | None = None, should_stop: Callable[[], bool] | None = None
+    ) -> bool:
+        """Work until the batch (or all work) is finished; True if it finished."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        self.reconcile()
+        while not self._stopped:
+            self.step()
+            if not self.in_flight:
+                with self.db.session() as session:
+                    if records.unfinished(session, batch_id) == 0:
+                        return True
+            if should_stop is not None and should_stop():
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                break
+        return False
+
+    def stop(self, release: bool = True) -> None:
+        """Stop; with release, hand claimed tries back so that another dispatcher can start them now."""
+        self._stopped = True
+        if release and self.in_flight:
+            for ref in self.in_flight:
+                ray.cancel(ref, force=False)
+            with self.db.session() as session:
+                records.release_runs(session, self.name, [i.run_id for i in self.in_flight.values()])
+        self.in_flight.clear()
+        self.runner.shutdown()
+
+
+class _Discard(Exception):
+    """The acceptance did not commit (the motion moved meanwhile)."""
+
+
+def _describe(exc: BaseException) -> str:
+    """The stage's own exception on the first line (not Ray's wrapper), then Ray's detail."""
+    cause = exc.cause if isinstance(exc, ray.exceptions.RayTaskError) and exc.cause is not None else exc
+    lines = str(cause).strip().splitlines()
+    head = f"{type(cause).__name__}: {lines[-1] if lines else ''}"
+    detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    return f"{head}\n{detail}"[:4000]

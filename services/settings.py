@@ -1,0 +1,50 @@
+"""The one settings object of the control plane (environment variables prefixed ``UNIMO_``)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="UNIMO_", env_nested_delimiter="__", extra="ignore")
+
+    home: Path = Field(Path("runs/unimo"), description="Root folder of the embedded defaults")
+    database_url: str = Field("", description="SQLAlchemy URL; empty = SQLite in {home}/unimo.db")
+    artifacts_url: str = Field("", description="fsspec URL of the artifact store; empty = {home}/artifacts")
+    dataset_dir: str = Field("", description="Folder of the dataset store; empty = {home}/dataset")
+    ray_address: str = Field("", description="Ray cluster to join ('auto', 'ray://host:10001'); empty = local")
+    ray_num_cpus: int | None = Field(None, description="CPUs of a local Ray instance (None: all)")
+
+    # Dispatcher.
+    max_in_flight: int = 16
+    max_attempts: int = 3
+    retry_backoff_s: float = 2.0  # first retry delay; doubles each attempt
+    retry_backoff_max_s: float = 60.0
+    lease_s: float = 60.0  # a running stage run is re-dispatched if not renewed for this long
+    heartbeat_s: float = 10.0
+    reconcile_s: float = 15.0
+    poll_s: float = 0.5
+
+    # API.
+    require_keys_for_reads: bool = False
+    max_prompts_per_batch: int = 10_000
+    max_prompt_chars: int = 2_000
+    max_request_bytes: int = 2_000_000
+
+    def resolved_database_url(self) -> str:
+        return self.database_url or f"sqlite:///{self.home / 'unimo.db'}"
+
+    def resolved_artifacts_url(self) -> str:
+        return self.artifacts_url or str((self.home / "artifacts").resolve())
+
+    def resolved_dataset_dir(self) -> Path:
+        return Path(self.dataset_dir) if self.dataset_dir else self.home / "dataset"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,67 @@
+"""Small test stages that implement the worker contract (test doubles for the real pipeline stages)."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.motion import Motion
+from pipeline.motion.formats.native import write_native
+from services.artifacts import ArtifactStore
+from workers.contract import StageContext, StageResult
+
+STAND = np.array([0, 0, 0.27, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4])
+
+
+def _marker_dir(ctx: StageContext) -> Path:
+    return Path(ctx.settings.get("markers", "/tmp"))
+
+
+def make(ctx: StageContext) -> StageResult:
+    """Writes a tiny motion; may sleep, fail on chosen prompts, or die on its first attempt."""
+    s = ctx.settings
+    time.sleep(float(s.get("sleep", 0.0)))
+    if ctx.prompt in s.get("always_fail", []):
+        raise RuntimeError(f"cannot make {ctx.prompt!r}")
+    if ctx.prompt in s.get("kill_first_attempt", []) and ctx.attempt == 1:
+        os._exit(1)  # the worker process dies mid-task
+    store = ArtifactStore(ctx.artifacts_url)
+    key = f"{ctx.output_prefix}/motion.npz"
+    states = np.tile(STAND, (10, 1))
+    states[:, 0] = np.linspace(0, 0.01 * ctx.motion_id, 10)
+    buffer = io.BytesIO()
+    write_native(Motion(states, 50.0, name=f"m{ctx.motion_id}", meta={"prompt": ctx.prompt}), buffer)
+    store.put_bytes(key, buffer.getvalue())
+    return StageResult(outputs={"motion": key}, metrics={"frames": 10})
+
+
+def check(ctx: StageContext) -> StageResult:
+    """A gate: rejects prompts containing 'reject', passes others with a score."""
+    store = ArtifactStore(ctx.artifacts_url)
+    if not store.exists(ctx.inputs["motion"]):
+        raise FileNotFoundError(ctx.inputs["motion"])
+    time.sleep(float(ctx.settings.get("sleep", 0.0)))
+    if "reject" in ctx.prompt:
+        return StageResult(passed=False, metrics={"score": 0.1}, reason="score 0.10 < 0.85")
+    return StageResult(metrics={"score": 0.9})
+
+
+class Track:
+    """An actor stage: 'loads a model' once, then counts the tries it served."""
+
+    def __init__(self) -> None:
+        self.loaded_at = time.time()
+        self.served = 0
+
+    def __call__(self, ctx: StageContext) -> StageResult:
+        self.served += 1
+        time.sleep(float(ctx.settings.get("sleep", 0.0)))
+        store = ArtifactStore(ctx.artifacts_url)
+        key = f"{ctx.output_prefix}/report.json"
+        store.put_bytes(key, json.dumps({"served": self.served}).encode())
+        return StageResult(outputs={"report": key}, metrics={"success": True, "served_by_actor": self.served})

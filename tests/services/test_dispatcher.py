@@ -1,0 +1,172 @@
+"""The dispatcher over real Ray (ray.init(num_cpus=2)) driving three small test stages."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+from sqlalchemy import func, select
+
+from pipeline.motion.formats.native import read_native
+from services import records
+from services.artifacts import ArtifactStore
+from services.dataset import DatasetStore
+from services.dispatcher import Dispatcher
+from services.models import Motion, StageRun
+from services.records import PromptIn
+from services.settings import Settings
+from tests.services import stages
+from workers.contract import StageSpec
+
+SPECS = [
+    StageSpec("generating", stages.make, num_cpus=0.5),
+    StageSpec("extracting", stages.check, num_cpus=0.5),
+    StageSpec("tracking", stages.Track, num_cpus=0.5, actors=2),
+]
+
+
+def _settings(**overrides) -> Settings:
+    base = dict(
+        max_in_flight=8,
+        max_attempts=3,
+        retry_backoff_s=0.05,
+        retry_backoff_max_s=0.2,
+        lease_s=30.0,
+        heartbeat_s=0.5,
+        reconcile_s=0.5,
+        poll_s=0.05,
+    )
+    return Settings(**(base | overrides))
+
+
+@pytest.fixture
+def stores(tmp_path):
+    return ArtifactStore(str(tmp_path / "artifacts")), DatasetStore(tmp_path / "dataset")
+
+
+def _dispatcher(db, stores, settings=None, name=None) -> Dispatcher:
+    artifacts, dataset = stores
+
+    def accept(motion, prompt, outputs, metrics):
+        motion_file = io.BytesIO(artifacts.get_bytes(outputs["motion"]))
+        dataset.write(motion.id, read_native(motion_file), {"prompt": prompt.text, "metrics": metrics})
+
+    return Dispatcher(
+        db, SPECS, artifacts, settings or _settings(), on_accept=accept, on_accept_undo=dataset.remove, name=name
+    )
+
+
+def _submit(db, texts, stage_settings=None, candidates=1) -> int:
+    with db.session() as s:
+        batch, _ = records.create_batch(
+            s, [PromptIn(t, {}) for t in texts], {"stages": stage_settings or {}}, candidates_per_prompt=candidates
+        )
+        return batch.id
+
+
+def _assert_consistent(db, dataset, batch_id):
+    """Every motion ended; the dataset holds exactly the accepted ones, each once."""
+    with db.session() as s:
+        assert records.unfinished(s, batch_id) == 0
+        accepted = set(s.scalars(select(Motion.id).where(Motion.batch_id == batch_id, Motion.state == "accepted")))
+        for motion in s.scalars(select(Motion).where(Motion.batch_id == batch_id, Motion.state != "accepted")):
+            assert motion.reason, f"motion {motion.id} ended {motion.state} without a reason"
+        # No stage succeeded twice for one motion (exactly-once recording).
+        dup = s.execute(
+            select(StageRun.motion_id, StageRun.stage, func.count())
+            .where(StageRun.state == "succeeded")
+            .group_by(StageRun.motion_id, StageRun.stage)
+            .having(func.count() > 1)
+        ).all()
+        assert dup == []
+    assert set(dataset.motion_ids()) == accepted
+    return accepted
+
+
+def test_a_batch_of_50_flows_through_three_stages(db, ray_local, stores):
+    batch_id = _submit(db, [f"motion {i}" for i in range(25)] + [f"reject me {i}" for i in range(25)])
+    dispatcher = _dispatcher(db, stores)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=300)
+    finally:
+        dispatcher.stop()
+    accepted = _assert_consistent(db, stores[1], batch_id)
+    assert len(accepted) == 25
+    with db.session() as s:
+        counts = records.state_counts(s, batch_id)
+        assert counts["rejected"] == 25
+        rejected = s.scalar(select(Motion).where(Motion.state == "rejected"))
+        assert rejected.end_stage == "extracting" and rejected.reason == "score 0.10 < 0.85"
+        track = s.scalar(select(StageRun).where(StageRun.stage == "tracking"))
+        assert track.metrics["success"] and track.worker and track.outputs["report"].endswith("report.json")
+    assert stores[1].refresh_index() == 25
+
+
+def test_a_failing_stage_is_retried_then_fails_only_its_motion(db, ray_local, stores):
+    batch_id = _submit(db, ["good 1", "doomed", "good 2"], {"generating": {"always_fail": ["doomed"]}})
+    dispatcher = _dispatcher(db, stores)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    _assert_consistent(db, stores[1], batch_id)
+    with db.session() as s:
+        doomed = s.scalar(select(Motion).join(Motion.prompt).where(Motion.state == "failed"))
+        assert doomed.prompt.text == "doomed" and "cannot make" in doomed.reason
+        tries = s.scalars(select(StageRun).where(StageRun.motion_id == doomed.id)).all()
+        assert [t.attempt for t in tries] == [1, 2, 3] and all(t.error for t in tries)
+        assert records.state_counts(s, batch_id)["accepted"] == 2
+
+
+def test_a_worker_killed_mid_task_loses_nothing(db, ray_local, stores):
+    texts = [f"m{i}" for i in range(6)]
+    batch_id = _submit(db, texts, {"generating": {"kill_first_attempt": ["m1", "m4"]}})
+    dispatcher = _dispatcher(db, stores)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=180)
+    finally:
+        dispatcher.stop()
+    accepted = _assert_consistent(db, stores[1], batch_id)
+    assert len(accepted) == 6
+    with db.session() as s:
+        crashed = s.scalars(select(StageRun).where(StageRun.state == "failed")).all()
+        assert len(crashed) == 2 and all("Worker" in (r.error or "") or "died" in (r.error or "") for r in crashed)
+
+
+@pytest.mark.parametrize("clean", [True, False], ids=["clean-stop", "abandoned"])
+def test_a_new_dispatcher_finishes_a_batch_another_one_left(db, ray_local, stores, clean):
+    batch_id = _submit(db, [f"m{i}" for i in range(12)], {"generating": {"sleep": 0.2}, "extracting": {"sleep": 0.1}})
+    first = _dispatcher(db, stores, _settings(lease_s=1.5), name="first")
+    for _ in range(6):
+        first.step()
+    with db.session() as s:
+        assert records.unfinished(s, batch_id) > 0
+    if clean:
+        first.stop(release=True)  # hands its claimed tries back
+    else:
+        first.in_flight.clear()  # dies: its tries keep their leases until they run out
+        first.runner.shutdown()
+    second = _dispatcher(db, stores, _settings(lease_s=1.5), name="second")
+    try:
+        assert second.run(batch_id, timeout_s=120)
+    finally:
+        second.stop()
+    accepted = _assert_consistent(db, stores[1], batch_id)
+    assert len(accepted) == 12
+
+
+def test_cancelling_a_batch_stops_its_work(db, ray_local, stores):
+    batch_id = _submit(db, [f"m{i}" for i in range(10)], {"generating": {"sleep": 0.3}})
+    dispatcher = _dispatcher(db, stores)
+    try:
+        for _ in range(3):
+            dispatcher.step()
+        with db.session() as s:
+            records.cancel_batch(s, batch_id)
+        assert dispatcher.run(batch_id, timeout_s=60)
+        assert not dispatcher.in_flight
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        assert records.state_counts(s, batch_id)["cancelled"] == 10
+    assert stores[1].motion_ids() == []
