@@ -9,6 +9,8 @@ cd "$(dirname "$0")/.."
 extras=${1:-}
 
 apt_packages=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6)
+# The dashboard test drives Debian's Chromium (Playwright's own browser download cannot work offline).
+[ "$extras" = dev ] && apt_packages+=(chromium)
 missing=()
 for pkg in "${apt_packages[@]}"; do dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg"); done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -7,8 +7,11 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco's renderer
 
+import uuid
+
 import numpy as np
 import pytest
+from sqlalchemy import create_engine, text
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("UNIMO_SHARED", REPO.parent / "shared"))
@@ -49,3 +52,52 @@ def random_states(robot, count: int, seed: int = 0) -> np.ndarray:
     states[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     states[:, 7:] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1], size=(count, 12))
     return states
+
+
+PG_ADMIN_URL = os.environ.get("UNIMO_TEST_PG", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+@pytest.fixture(scope="session")
+def pg_url():
+    """A fresh PostgreSQL database for this test session (dropped at the end)."""
+    name = f"unimo_test_{uuid.uuid4().hex[:8]}"
+    admin = create_engine(PG_ADMIN_URL, isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as conn:
+            conn.execute(text(f'CREATE DATABASE "{name}"'))
+    except Exception as exc:
+        pytest.fail(f"PostgreSQL at {PG_ADMIN_URL} is required (infra/test.sh starts one): {exc}")
+    url = PG_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
+    yield url
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db(request, tmp_path):
+    from services.db import Database
+
+    if request.param == "sqlite":
+        database = Database(f"sqlite:///{tmp_path / 'unimo.db'}")
+    else:
+        database = Database(request.getfixturevalue("pg_url"))
+        with database.engine.begin() as conn:
+            conn.execute(text("TRUNCATE stage_runs, motions, prompts, batches, api_keys RESTART IDENTITY CASCADE"))
+    yield database
+    database.dispose()
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(
+            num_cpus=2,
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": {"PYTHONPATH": os.getcwd()}},
+        )
+    yield ray
+    ray.shutdown()

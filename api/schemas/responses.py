@@ -1,0 +1,94 @@
+"""What clients get back."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+
+class BatchOut(BaseModel):
+    id: int
+    name: str
+    created_at: datetime
+    cancelled_at: datetime | None
+    candidates_per_prompt: int
+    prompts: int
+    motions: int
+    counts: dict[str, int] = Field(description="Motions per lifecycle state")
+    finished: int
+    settings: dict[str, Any]
+
+
+class BatchPage(BaseModel):
+    items: list[BatchOut]
+    next_cursor: int | None
+
+
+class MotionOut(BaseModel):
+    id: int
+    batch_id: int
+    prompt: str
+    candidate: int
+    state: str
+    end_stage: str | None
+    reason: str | None
+    updated_at: datetime
+    video: str | None = Field(None, description="Download URL of the motion's latest video, if any")
+
+
+class MotionPage(BaseModel):
+    items: list[MotionOut]
+    next_cursor: int | None
+
+
+class StageRunOut(BaseModel):
+    stage: str
+    attempt: int
+    state: str
+    worker: str | None
+    started_at: datetime | None
+    finished_at: datetime | None
+    lease_expires_at: datetime | None
+    metrics: dict[str, Any]
+    reason: str | None
+    error: str | None
+    artifacts: dict[str, str] = Field(description="Output name → download URL")
+
+
+class MotionDetail(MotionOut):
+    prompt_details: dict[str, Any]
+    runs: list[StageRunOut]
+
+
+class GateOut(BaseModel):
+    stage: str
+    entered: int
+    passed: int
+    rejected: int
+    failed: int
+    in_progress: int
+    cancelled: int
+    pass_rate: float | None
+
+
+class StatsOut(BaseModel):
+    batch_id: int | None
+    total: int
+    states: dict[str, int]
+    funnel: list[GateOut]
+    rejection_reasons: dict[str, dict[str, int]]
+    distributions: dict[str, dict[str, dict[str, Any]]]
+
+
+class DatasetManifest(BaseModel):
+    info: dict[str, Any]
+    motions: list[dict[str, Any]]
+    next_cursor: int | None
+
+
+class Health(BaseModel):
+    status: str
+    database: str
+    version: str

@@ -1,0 +1,1 @@
+"""Quality gates: screening, semantic, geometric."""

@@ -1,0 +1,188 @@
+"""The REST API as clients use it: submit, follow, cancel, inspect, download; clear 4xx for bad input."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.seed import seed_batch
+
+
+def test_submit_a_batch_and_read_it_back(client, auth):
+    body = {
+        "name": "first",
+        "prompts": ["sit down", {"text": "wave a paw", "instruction": "Wave your paw"}],
+        "candidates_per_prompt": 3,
+        "settings": {"gates": {"semantic_min_similarity": 0.9}},
+    }
+    r = client.post("/api/v1/batches", json=body, headers=auth)
+    assert r.status_code == 201, r.text
+    batch = r.json()
+    assert batch["prompts"] == 2 and batch["motions"] == 6 and batch["counts"]["pending"] == 6
+    assert batch["settings"]["gates"]["semantic_min_similarity"] == 0.9
+    assert batch["settings"]["gates"]["reprojection_mean_max_px"] == 20.0  # defaults recorded too
+    again = client.get(f"/api/v1/batches/{batch['id']}")
+    assert again.status_code == 200 and again.json()["motions"] == 6
+    assert client.get("/api/v1/batches").json()["items"][0]["id"] == batch["id"]
+
+
+def test_idempotency_key_replays_the_first_answer(client, auth):
+    headers = auth | {"Idempotency-Key": "retry-123"}
+    first = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=headers)
+    second = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=headers)
+    assert first.status_code == 201 and second.status_code == 200
+    assert first.json()["id"] == second.json()["id"]
+    assert len(client.get("/api/v1/batches").json()["items"]) == 1
+
+
+def test_writes_need_a_valid_key_reads_do_not_by_default(client, auth):
+    assert client.post("/api/v1/batches", json={"prompts": ["sit"]}).status_code == 401
+    bad = {"Authorization": "Bearer unimo_not-a-real-key"}
+    assert client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=bad).status_code == 401
+    assert (
+        client.post(
+            "/api/v1/batches", json={"prompts": ["sit"]}, headers={"X-API-Key": auth["Authorization"][7:]}
+        ).status_code
+        == 201
+    )
+    assert client.get("/api/v1/motions").status_code == 200
+
+
+def test_reads_can_require_keys(client, services, auth):
+    services.settings.require_keys_for_reads = True
+    assert client.get("/api/v1/motions").status_code == 401
+    assert client.get("/api/v1/motions", headers=auth).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("body", "fragment"),
+    [
+        ({"prompts": []}, "non-empty"),
+        ({}, "non-empty"),
+        ({"prompts": ["x"] * 101}, "at most 100 prompts"),
+        ({"prompts": ["x" * 201]}, "at most 200 characters"),
+        ({"prompts": ["ok"], "settings": {"gates": {"semantic_threshold": 0.8}}}, "semantic_threshold"),
+        ({"prompts": ["ok"], "settings": {"stages": {"dancing": {}}}}, "unknown stages"),
+        ({"prompts": ["ok"], "colour": "red"}, "colour"),
+        ({"prompts": ["ok"], "candidates_per_prompt": 0}, "candidates_per_prompt"),
+        ({"propose": 5}, "no prompt proposer"),
+    ],
+)
+def test_bad_batches_get_clear_4xx(client, auth, body, fragment):
+    r = client.post("/api/v1/batches", json=body, headers=auth)
+    assert r.status_code == 422, r.text
+    assert fragment in r.text
+
+
+def test_non_utf8_and_oversized_bodies_are_refused(client, auth):
+    r = client.post(
+        "/api/v1/batches", content=b'{"prompts": ["\xff\xfe"]}', headers=auth | {"Content-Type": "application/json"}
+    )
+    assert r.status_code in (400, 422) and "detail" in r.json()
+    r = client.post(
+        "/api/v1/batches", content=b"{" + b" " * 60_000 + b"}", headers=auth | {"Content-Type": "application/json"}
+    )
+    assert r.status_code == 413
+
+
+def test_motions_filter_and_paginate_with_a_cursor(client, services):
+    batch_id = seed_batch(services.db, services.artifacts, n=30)
+    seen, cursor = [], None
+    while True:
+        r = client.get(
+            "/api/v1/motions", params={"batch_id": batch_id, "limit": 7} | ({"cursor": cursor} if cursor else {})
+        )
+        page = r.json()
+        seen += [m["id"] for m in page["items"]]
+        cursor = page["next_cursor"]
+        if cursor is None:
+            break
+    assert len(seen) == 30 == len(set(seen))
+    rejected = client.get("/api/v1/motions", params={"state": "rejected", "limit": 500}).json()["items"]
+    assert rejected and all(m["state"] == "rejected" and m["reason"] for m in rejected)
+    at_semantic = client.get("/api/v1/motions", params={"stage": "semantic_gate", "limit": 500}).json()["items"]
+    assert all(m["end_stage"] == "semantic_gate" for m in at_semantic)
+    assert client.get("/api/v1/motions", params={"state": "bogus"}).status_code == 422
+
+
+def test_a_motion_shows_its_runs_metrics_and_artifact_links(client, services):
+    seed_batch(services.db, services.artifacts, n=5)
+    motion = client.get("/api/v1/motions", params={"state": "accepted"}).json()["items"][0]
+    detail = client.get(f"/api/v1/motions/{motion['id']}").json()
+    assert [r["stage"] for r in detail["runs"]] == ["generating", "semantic_gate", "geometric_gate", "tracking"]
+    assert "similarity" in detail["runs"][1]["metrics"]
+    link = detail["runs"][0]["artifacts"]["video"]
+    assert motion["video"] == link
+    download = client.get(link)
+    assert download.status_code == 200 and download.content == b"\x00" * 16
+    assert client.get("/api/v1/motions/999999").status_code == 404
+
+
+@pytest.mark.parametrize("key", ["..%2F..%2Fetc%2Fpasswd", "m1/%2E%2E/%2E%2E/x", "%2Fetc%2Fpasswd"])
+def test_artifact_downloads_cannot_traverse(client, key):
+    r = client.get(f"/api/v1/artifacts/{key}")
+    assert r.status_code in (400, 404)
+    assert b"root:" not in r.content
+
+
+def test_cancel_a_batch(client, auth):
+    batch = client.post("/api/v1/batches", json={"prompts": ["a", "b"]}, headers=auth).json()
+    assert client.post(f"/api/v1/batches/{batch['id']}/cancel").status_code == 401
+    r = client.post(f"/api/v1/batches/{batch['id']}/cancel", headers=auth)
+    assert r.status_code == 200
+    assert r.json()["counts"]["cancelled"] == 2 and r.json()["cancelled_at"]
+    assert client.post("/api/v1/batches/9999/cancel", headers=auth).status_code == 404
+
+
+def test_stats_give_the_funnel_pass_rates_and_distributions(client, services):
+    batch_id = seed_batch(services.db, services.artifacts, n=40)
+    other = seed_batch(services.db, services.artifacts, n=10, seed=1)
+    stats = client.get("/api/v1/stats", params={"batch_id": batch_id}).json()
+    assert stats["total"] == 40
+    gates = {g["stage"]: g for g in stats["funnel"]}
+    assert list(gates) == ["generating", "semantic_gate", "geometric_gate", "tracking"]
+    sem = gates["semantic_gate"]
+    assert sem["entered"] == 40 and sem["passed"] + sem["rejected"] == 40
+    assert sem["pass_rate"] == pytest.approx(sem["passed"] / 40)
+    assert gates["geometric_gate"]["entered"] == sem["passed"]
+    assert stats["states"]["accepted"] == gates["tracking"]["passed"]
+    hist = stats["distributions"]["semantic_gate"]["similarity"]
+    assert hist["count"] == 40 and sum(hist["counts"]) == 40
+    if sem["rejected"]:
+        assert stats["rejection_reasons"]["semantic_gate"]["similarity"] == sem["rejected"]
+    overall = client.get("/api/v1/stats").json()
+    assert overall["total"] == 50
+    assert client.get("/api/v1/stats", params={"batch_id": other}).json()["total"] == 10
+
+
+def test_dataset_manifest_and_health(client, services):
+    import numpy as np
+
+    from pipeline.motion import Motion
+
+    stand = np.tile([0, 0, 0.27, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4], (5, 1))
+    for i in (4, 8):
+        services.dataset.write(i, Motion(stand, 50.0), {"prompt": f"p{i}", "duration": 0.08})
+    services.dataset.refresh_index()
+    m = client.get("/api/v1/dataset", params={"limit": 1}).json()
+    assert m["info"]["count"] == 2 and m["motions"][0]["motion_id"] == 4 and m["next_cursor"] == 4
+    assert client.get("/api/v1/dataset", params={"cursor": 4}).json()["motions"][0]["motion_id"] == 8
+    h = client.get("/api/v1/health").json()
+    assert h["status"] == "ok" and h["database"] == "ok"
+
+
+def test_the_openapi_document_is_clean(client):
+    spec = client.get("/openapi.json").json()
+    paths = spec["paths"]
+    for path in [
+        "/api/v1/batches",
+        "/api/v1/batches/{batch_id}",
+        "/api/v1/batches/{batch_id}/cancel",
+        "/api/v1/motions",
+        "/api/v1/motions/{motion_id}",
+        "/api/v1/artifacts/{key}",
+        "/api/v1/stats",
+        "/api/v1/dataset",
+        "/api/v1/health",
+    ]:
+        assert path in paths, path
+    assert "Idempotency-Key" in str(paths["/api/v1/batches"]["post"]["parameters"])
