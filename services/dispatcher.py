@@ -7,12 +7,13 @@ reconciler re-queues those tries. Work is at-least-once; recording is exactly-on
 
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import ray
 import structlog
@@ -28,10 +29,21 @@ from workers.contract import StageContext, StageResult, StageSpec
 from workers.runtime import StageRunner
 
 log = structlog.get_logger("unimo.dispatcher")
+FLUSH_EVERY_S = 5.0
 
-# Called when a motion passes its last stage, before the acceptance commits: writes the dataset entry.
-AcceptHook = Callable[[Motion, Prompt, dict[str, str], dict[str, dict[str, Any]]], None]
-UndoHook = Callable[[int], None]
+
+class Acceptor(Protocol):
+    """Writes the dataset entry of a motion that passed its last stage, before the acceptance commits."""
+
+    def __call__(
+        self, motion: Motion, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, dict[str, Any]]
+    ) -> None: ...
+
+    def undo(self, motion_id: int) -> None:
+        """Remove an entry whose acceptance did not commit."""
+
+    def flush(self) -> None:
+        """Bring derived files (the dataset index) up to date."""
 
 
 @dataclass
@@ -50,8 +62,7 @@ class Dispatcher:
         specs: Sequence[StageSpec],
         artifacts: ArtifactStore,
         settings: Settings,
-        on_accept: AcceptHook | None = None,
-        on_accept_undo: UndoHook | None = None,
+        acceptor: Acceptor | None = None,
         name: str | None = None,
     ):
         self.db = db
@@ -59,8 +70,9 @@ class Dispatcher:
         self.runner = StageRunner(list(specs))
         self.artifacts = artifacts
         self.settings = settings
-        self.on_accept = on_accept
-        self.on_accept_undo = on_accept_undo
+        self.acceptor = acceptor
+        self._accepted_since_flush = 0
+        self._last_flush = 0.0
         self.name = name or f"dispatcher-{uuid.uuid4().hex[:8]}"
         self.in_flight: dict[ray.ObjectRef, _InFlight] = {}
         self._last_heartbeat = 0.0
@@ -78,6 +90,7 @@ class Dispatcher:
         self._cancel_abandoned()
         self._fill()
         recorded = self._collect(self.settings.poll_s if wait_s is None else wait_s)
+        self._flush()
         if time.monotonic() - self._last_heartbeat >= self.settings.heartbeat_s:
             self._heartbeat()
         return recorded
@@ -166,7 +179,7 @@ class Dispatcher:
 
     def _record_result(self, item: _InFlight, result: StageResult) -> None:
         last_stage = item.stage == self.pipeline[-1]
-        accept = last_stage and result.passed and self.on_accept is not None
+        accept = last_stage and result.passed and self.acceptor is not None
         try:
             with self.db.session() as session:
                 if accept:
@@ -176,7 +189,7 @@ class Dispatcher:
                     outputs = {**records.stage_inputs(session, item.motion_id), **result.outputs}
                     metrics = {r.stage: r.metrics for r in motion.runs if r.state == RunState.SUCCEEDED}
                     metrics[item.stage] = result.metrics
-                    self.on_accept(motion, session.get(Prompt, motion.prompt_id), outputs, metrics)
+                    self.acceptor(motion, session.get(Prompt, motion.prompt_id), outputs, metrics)
                 state = records.record_success(
                     session,
                     self.pipeline,
@@ -191,15 +204,25 @@ class Dispatcher:
                 if accept and state != MotionState.ACCEPTED:
                     raise _Discard()
         except _Discard:
-            if self.on_accept_undo is not None:
-                self.on_accept_undo(item.motion_id)
+            self.acceptor.undo(item.motion_id)
             return
         except Exception as exc:  # a hook or the record failed: undo the dataset write, retry the try
-            if accept and self.on_accept_undo is not None:
-                self.on_accept_undo(item.motion_id)
+            if accept:
+                self.acceptor.undo(item.motion_id)
             self._record_failure(item, _describe(exc))
             return
+        if state == MotionState.ACCEPTED:
+            self._accepted_since_flush += 1
         self.log.debug("recorded", motion=item.motion_id, stage=item.stage, state=str(state))
+
+    def _flush(self, force: bool = False) -> None:
+        """Refresh the dataset index after acceptances, at most every few seconds (and at the end)."""
+        if self.acceptor is None or not self._accepted_since_flush:
+            return
+        if force or time.monotonic() - self._last_flush >= FLUSH_EVERY_S:
+            self.acceptor.flush()
+            self._accepted_since_flush = 0
+            self._last_flush = time.monotonic()
 
     def _heartbeat(self) -> None:
         run_ids = [i.run_id for i in self.in_flight.values()]
@@ -237,6 +260,7 @@ class Dispatcher:
             if not self.in_flight:
                 with self.db.session() as session:
                     if records.unfinished(session, batch_id) == 0:
+                        self._flush(force=True)
                         return True
             if should_stop is not None and should_stop():
                 break
@@ -244,9 +268,17 @@ class Dispatcher:
                 break
         return False
 
+    def serve(self, stop: threading.Event) -> None:
+        """Work on whatever is submitted until `stop` is set (the `unimo serve` loop)."""
+        self.reconcile()
+        while not stop.is_set() and not self._stopped:
+            self.step()
+        self.stop(release=True)
+
     def stop(self, release: bool = True) -> None:
         """Stop; with release, hand claimed tries back so that another dispatcher can start them now."""
         self._stopped = True
+        self._flush(force=True)
         if release and self.in_flight:
             for ref in self.in_flight:
                 ray.cancel(ref, force=False)

@@ -11,6 +11,16 @@ import ray
 from workers.contract import StageContext, StageResult, StageSpec
 
 
+def connect(address: str = "", num_cpus: int | None = None) -> None:
+    """Join a Ray cluster by address, or start Ray on this machine; no-op when already connected."""
+    if ray.is_initialized():
+        return
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+
+
 def _identity() -> str:
     node = ray.get_runtime_context().get_node_id()[:8] if ray.is_initialized() else "local"
     return f"{socket.gethostname()}:{os.getpid()}:{node}"

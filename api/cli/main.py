@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
-from api.cli import motion, robot
+from api.cli import control, motion, robot, serve
+from services.logs import configure_logging
 
 app = typer.Typer(
     name="unimo",
@@ -12,8 +15,23 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_show_locals=False,
 )
+
+
+@app.callback()
+def _main(
+    log_level: Annotated[str, typer.Option(help="DEBUG, INFO, WARNING or ERROR")] = "INFO",
+    log_json: Annotated[bool, typer.Option(help="Logs as JSON lines")] = False,
+) -> None:
+    configure_logging(log_level, log_json)
+
+
 app.add_typer(motion.app, name="motion")
 app.add_typer(robot.app, name="robot")
+app.add_typer(control.apikey_app, name="apikey")
+app.command()(control.submit)
+app.command()(control.status)
+app.command()(control.cancel)
+app.command()(serve.serve)
 
 
 if __name__ == "__main__":  # pragma: no cover

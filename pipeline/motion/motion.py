@@ -92,6 +92,10 @@ class Motion:
     def with_states(self, states: np.ndarray, fps: float | None = None) -> Motion:
         return replace(self, states=states, fps=self.fps if fps is None else fps)
 
+    def with_meta(self, **values: Any) -> Motion:
+        """A copy with metadata added (None values are left out)."""
+        return replace(self, meta={**self.meta, **{k: v for k, v in values.items() if v is not None}})
+
     # --- checks ----------------------------------------------------------------------------------
     def check_joint_limits(self, limits: np.ndarray, tolerance: float = 0.05) -> None:
         """Raise MotionError naming the first joint and frame outside [lo - tol, hi + tol] (rad)."""

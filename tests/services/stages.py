@@ -65,3 +65,14 @@ class Track:
         key = f"{ctx.output_prefix}/report.json"
         store.put_bytes(key, json.dumps({"served": self.served}).encode())
         return StageResult(outputs={"report": key}, metrics={"success": True, "served_by_actor": self.served})
+
+
+def pipeline() -> list:
+    """The three test stages as a pipeline for `unimo serve --pipeline tests.services.stages:pipeline`."""
+    from workers.contract import StageSpec
+
+    return [
+        StageSpec("generating", make, num_cpus=0.5),
+        StageSpec("extracting", check, num_cpus=0.5),
+        StageSpec("tracking", Track, num_cpus=0.5),
+    ]

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import io
-
+import pyarrow.parquet as pq
 import pytest
 from sqlalchemy import func, select
 
-from pipeline.motion.formats.native import read_native
 from services import records
+from services.acceptance import DatasetAcceptor
 from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
 from services.dispatcher import Dispatcher
@@ -45,15 +44,8 @@ def stores(tmp_path):
 
 
 def _dispatcher(db, stores, settings=None, name=None) -> Dispatcher:
-    artifacts, dataset = stores
-
-    def accept(motion, prompt, outputs, metrics):
-        motion_file = io.BytesIO(artifacts.get_bytes(outputs["motion"]))
-        dataset.write(motion.id, read_native(motion_file), {"prompt": prompt.text, "metrics": metrics})
-
-    return Dispatcher(
-        db, SPECS, artifacts, settings or _settings(), on_accept=accept, on_accept_undo=dataset.remove, name=name
-    )
+    acceptor = DatasetAcceptor(*stores)
+    return Dispatcher(db, SPECS, stores[0], settings or _settings(), acceptor=acceptor, name=name)
 
 
 def _submit(db, texts, stage_settings=None, candidates=1) -> int:
@@ -99,7 +91,10 @@ def test_a_batch_of_50_flows_through_three_stages(db, ray_local, stores):
         assert rejected.end_stage == "extracting" and rejected.reason == "score 0.10 < 0.85"
         track = s.scalar(select(StageRun).where(StageRun.stage == "tracking"))
         assert track.metrics["success"] and track.worker and track.outputs["report"].endswith("report.json")
-    assert stores[1].refresh_index() == 25
+    # The index was refreshed when the batch finished; entries carry their language annotation at 50 Hz.
+    assert pq.read_table(stores[1].root / "index.parquet").num_rows == 25
+    entry = stores[1].read(min(accepted))
+    assert entry.fps == 50.0 and entry.meta["prompt"].startswith("motion ")
 
 
 def test_a_failing_stage_is_retried_then_fails_only_its_motion(db, ray_local, stores):

@@ -1,0 +1,54 @@
+"""Turning an accepted motion into a dataset entry: the dispatcher's accept hook."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+from pipeline.motion.formats.native import read_native
+from pipeline.motion.resample import resample
+from services.artifacts import ArtifactStore
+from services.dataset import DatasetStore
+from services.models import Motion, Prompt
+
+
+class DatasetAcceptor:
+    """Copies the final motion artifact (``outputs["motion"]``) into the dataset at the dataset's rate,
+    with the prompt, its annotations and every stage's metrics in the index row."""
+
+    def __init__(self, artifacts: ArtifactStore, dataset: DatasetStore):
+        self.artifacts, self.dataset = artifacts, dataset
+
+    def __call__(self, motion: Motion, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, Any]) -> None:
+        if "motion" not in outputs:
+            raise KeyError("the pipeline produced no 'motion' artifact to put in the dataset")
+        trajectory = read_native(io.BytesIO(self.artifacts.get_bytes(outputs["motion"])))
+        trajectory = resample(trajectory, self.dataset.fps)
+        details = prompt.details or {}
+        annotated = trajectory.with_meta(
+            prompt=prompt.text,
+            instruction=details.get("instruction"),
+            description=details.get("description"),
+            motion_id=motion.id,
+            batch_id=motion.batch_id,
+            candidate=motion.candidate,
+        )
+        row = {
+            "batch_id": motion.batch_id,
+            "prompt_id": motion.prompt_id,
+            "candidate": motion.candidate,
+            "prompt": prompt.text,
+            "instruction": details.get("instruction"),
+            "description": details.get("description"),
+            "frames": annotated.num_frames,
+            "duration": annotated.duration,
+            "metrics": metrics,
+            "artifacts": {k: v for k, v in outputs.items() if k != "motion"},
+        }
+        self.dataset.write(motion.id, annotated, row)
+
+    def undo(self, motion_id: int) -> None:
+        self.dataset.remove(motion_id)
+
+    def flush(self) -> None:
+        self.dataset.refresh_index()
