@@ -111,10 +111,15 @@ class StageRun(Base):
         UniqueConstraint("motion_id", "stage", "attempt"),
         Index("ix_stage_runs_state_ready", "state", "not_before"),
         Index("ix_stage_runs_lease", "state", "lease_expires_at"),
+        # The funnel's counts, overall and per batch.
+        Index("ix_stage_runs_stage_state", "stage", "state", "attempt"),
+        Index("ix_stage_runs_batch_stage_state", "batch_id", "stage", "state", "attempt"),
     )
 
     id: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=True)
     motion_id: Mapped[int] = mapped_column(ForeignKey("motions.id", ondelete="CASCADE"), index=True)
+    # Copied from the motion so that per-batch statistics need no join.
+    batch_id: Mapped[int] = mapped_column(ForeignKey("batches.id", ondelete="CASCADE"))
     stage: Mapped[str] = mapped_column(String(32))
     attempt: Mapped[int] = mapped_column(Integer, default=1)
     state: Mapped[str] = mapped_column(String(16), default="queued")

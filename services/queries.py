@@ -129,23 +129,16 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
     states.update(
         dict(session.execute(select(Motion.state, func.count()).where(*motion_filter).group_by(Motion.state)).all())
     )
-    reached = session.execute(
-        select(StageRun.stage, StageRun.state, func.count(func.distinct(StageRun.motion_id)))
-        .join(Motion, Motion.id == StageRun.motion_id)
-        .where(*motion_filter)
-        .group_by(StageRun.stage, StageRun.state)
-    ).all()
+    runs = select(StageRun.stage, StageRun.state, func.count())
+    first_tries = select(StageRun.stage, func.count()).where(StageRun.attempt == 1)
+    if batch_id is not None:
+        runs, first_tries = runs.where(StageRun.batch_id == batch_id), first_tries.where(StageRun.batch_id == batch_id)
+    # Each (motion, stage) has one first try and at most one success or cancellation, so plain counts
+    # equal distinct-motion counts here, and the (stage, state, attempt) index answers them.
     by_stage: dict[str, dict[str, int]] = defaultdict(dict)
-    for stage, run_state, n in reached:
+    for stage, run_state, n in session.execute(runs.group_by(StageRun.stage, StageRun.state)).all():
         by_stage[stage][run_state] = n
-    entered = dict(
-        session.execute(
-            select(StageRun.stage, func.count(func.distinct(StageRun.motion_id)))
-            .join(Motion, Motion.id == StageRun.motion_id)
-            .where(*motion_filter)
-            .group_by(StageRun.stage)
-        ).all()
-    )
+    entered = dict(session.execute(first_tries.group_by(StageRun.stage)).all())
     ended = session.execute(
         select(Motion.end_stage, Motion.state, func.count())
         .where(*motion_filter, Motion.end_stage.is_not(None))
@@ -180,13 +173,12 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
         reasons[stage][_reason_kind(reason)] = reasons[stage].get(_reason_kind(reason), 0) + n
     distributions: dict[str, dict[str, dict[str, Any]]] = {}
     for stage, names in DISTRIBUTION_METRICS.items():
-        rows = session.scalars(
-            select(StageRun.metrics)
-            .join(Motion, Motion.id == StageRun.motion_id)
-            .where(*motion_filter, StageRun.stage == stage, StageRun.state.in_([RunState.SUCCEEDED, RunState.REJECTED]))
-            .order_by(StageRun.id.desc())
-            .limit(DISTRIBUTION_SAMPLE)
-        ).all()
+        sample = select(StageRun.metrics).where(
+            StageRun.stage == stage, StageRun.state.in_([RunState.SUCCEEDED, RunState.REJECTED])
+        )
+        if batch_id is not None:
+            sample = sample.where(StageRun.batch_id == batch_id)
+        rows = session.scalars(sample.order_by(StageRun.id.desc()).limit(DISTRIBUTION_SAMPLE)).all()
         if rows:
             distributions[stage] = {
                 name: _histogram([m[name] for m in rows if isinstance(m.get(name), int | float)]) for name in names

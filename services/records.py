@@ -115,17 +115,17 @@ def move_motion(
 def start_pending(session: Session, pipeline: Sequence[MotionState], limit: int) -> int:
     """Move up to `limit` pending motions into the first stage, each with a queued first try."""
     first = pipeline[0]
-    ids = session.scalars(
-        select(Motion.id)
+    rows = session.execute(
+        select(Motion.id, Motion.batch_id)
         .where(Motion.state == MotionState.PENDING)
         .order_by(Motion.id)
         .limit(limit)
         .with_for_update(skip_locked=True)
     ).all()
     started = 0
-    for motion_id in ids:
+    for motion_id, batch_id in rows:
         if move_motion(session, pipeline, motion_id, MotionState.PENDING, first):
-            session.add(StageRun(motion_id=motion_id, stage=first, attempt=1))
+            session.add(StageRun(motion_id=motion_id, batch_id=batch_id, stage=first, attempt=1))
             started += 1
     return started
 
@@ -197,6 +197,7 @@ def _retry_or_fail(
         session.add(
             StageRun(
                 motion_id=run.motion_id,
+                batch_id=run.batch_id,
                 stage=run.stage,
                 attempt=run.attempt + 1,
                 not_before=utcnow() + timedelta(seconds=delay),
@@ -281,7 +282,7 @@ def record_success(
     if not move_motion(session, pipeline, run.motion_id, stage, following):
         return None
     if following not in TERMINAL:
-        session.add(StageRun(motion_id=run.motion_id, stage=following, attempt=1))
+        session.add(StageRun(motion_id=run.motion_id, batch_id=run.batch_id, stage=following, attempt=1))
     return following
 
 

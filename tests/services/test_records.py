@@ -157,3 +157,21 @@ def test_postgres_claims_skip_rows_locked_by_another_dispatcher(db):
             theirs = records.claim_runs(second, "d2", 10, 30)
         assert len(mine) == 2 and len(theirs) == 2
         assert not {r.id for r in mine} & {r.id for r in theirs}
+
+
+def test_migrations_downgrade_and_upgrade_an_existing_database(db):
+    from alembic import command
+
+    from services.db import alembic_config, migrate
+
+    _batch(db, n=1, candidates=1)
+    with db.session() as s:
+        records.start_pending(s, PIPELINE, limit=1)
+    db.engine.dispose()
+    command.downgrade(alembic_config(db.url), "0001")
+    assert "batch_id" not in {c["name"] for c in inspect(db.engine).get_columns("stage_runs")}
+    migrate(db.url)
+    db.engine.dispose()
+    with db.session() as s:
+        run = s.scalar(select(StageRun))
+        assert run.batch_id == s.scalar(select(Motion.batch_id))
