@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import fcntl
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import IO
 
 from alembic import command
 from alembic.config import Config
@@ -46,6 +48,10 @@ def migrate(url: str, revision: str = "head") -> None:
     command.upgrade(alembic_config(url), revision)
 
 
+class DispatcherLockError(RuntimeError):
+    pass
+
+
 class Database:
     """An engine plus a session factory; ``with db.session() as s:`` commits or rolls back."""
 
@@ -67,3 +73,21 @@ class Database:
 
     def dispose(self) -> None:
         self.engine.dispose()
+
+    def dispatcher_lock(self) -> IO[str] | None:
+        """SQLite has no row locks to share work safely: hold an exclusive file lock beside the database
+        while a dispatcher runs, so a second one fails clearly. PostgreSQL needs none (SKIP LOCKED)."""
+        if self.dialect != "sqlite":
+            return None
+        database = self.engine.url.database
+        if not database or database == ":memory:":
+            return None
+        handle = open(f"{database}.dispatcher.lock", "w")  # noqa: SIM115 - held until release
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            handle.close()
+            raise DispatcherLockError(
+                f"another dispatcher is running on {database}; SQLite supports one (use PostgreSQL for several)"
+            ) from exc
+        return handle

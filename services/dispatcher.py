@@ -66,6 +66,7 @@ class Dispatcher:
         name: str | None = None,
     ):
         self.db = db
+        self._lock = db.dispatcher_lock()
         self.pipeline = validate_pipeline([s.stage for s in specs])
         self.runner = StageRunner(list(specs))
         self.artifacts = artifacts
@@ -276,7 +277,8 @@ class Dispatcher:
         self.stop(release=True)
 
     def stop(self, release: bool = True) -> None:
-        """Stop; with release, hand claimed tries back so that another dispatcher can start them now."""
+        """Stop; with release, hand claimed tries back so that another dispatcher can start them now.
+        Without it, the tries keep their leases until they expire — as when a dispatcher dies."""
         self._stopped = True
         self._flush(force=True)
         if release and self.in_flight:
@@ -286,6 +288,9 @@ class Dispatcher:
                 records.release_runs(session, self.name, [i.run_id for i in self.in_flight.values()])
         self.in_flight.clear()
         self.runner.shutdown()
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
 
 class _Discard(Exception):

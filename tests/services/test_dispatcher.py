@@ -10,6 +10,7 @@ from services import records
 from services.acceptance import DatasetAcceptor
 from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
+from services.db import DispatcherLockError
 from services.dispatcher import Dispatcher
 from services.models import Motion, StageRun
 from services.records import PromptIn
@@ -139,8 +140,7 @@ def test_a_new_dispatcher_finishes_a_batch_another_one_left(db, ray_local, store
     if clean:
         first.stop(release=True)  # hands its claimed tries back
     else:
-        first.in_flight.clear()  # dies: its tries keep their leases until they run out
-        first.runner.shutdown()
+        first.stop(release=False)  # dies: its tries keep their leases until they run out
     second = _dispatcher(db, stores, _settings(lease_s=1.5), name="second")
     try:
         assert second.run(batch_id, timeout_s=120)
@@ -165,3 +165,13 @@ def test_cancelling_a_batch_stops_its_work(db, ray_local, stores):
     with db.session() as s:
         assert records.state_counts(s, batch_id)["cancelled"] == 10
     assert stores[1].motion_ids() == []
+
+
+def test_sqlite_allows_one_dispatcher_at_a_time(db, ray_local, stores):
+    if db.dialect != "sqlite":
+        pytest.skip("PostgreSQL runs several dispatchers")
+    first = _dispatcher(db, stores)
+    with pytest.raises(DispatcherLockError, match="another dispatcher"):
+        _dispatcher(db, stores)
+    first.stop()
+    _dispatcher(db, stores).stop()  # free again once the first stopped
