@@ -5,6 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pipeline.prompts.base import PromptProposer
+from pipeline.prompts.grammar import GrammarProposer
+from pipeline.prompts.openai_compat import OpenAICompatProposer
 from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
 from services.db import Database
@@ -24,12 +27,28 @@ class Services:
     proposer: Proposer | None = None
 
 
-def build_services(settings: Settings, proposer: Proposer | None = None) -> Services:
+def make_proposer(settings: Settings) -> Proposer:
+    """The configured prompt proposer, adapted to what the record stores."""
+    backend: PromptProposer
+    if settings.proposer == "openai":
+        backend = OpenAICompatProposer(
+            settings.llm_base_url, settings.llm_model, settings.llm_api_key, timeout_s=settings.llm_timeout_s
+        )
+    else:
+        backend = GrammarProposer()
+
+    def propose(n: int, seed: int) -> list[PromptIn]:
+        return [PromptIn(p.text, p.details()) for p in backend.propose(n, seed)]
+
+    return propose
+
+
+def build_services(settings: Settings) -> Services:
     settings.home.mkdir(parents=True, exist_ok=True)
     return Services(
         settings=settings,
         db=Database(settings.resolved_database_url()),
         artifacts=ArtifactStore(settings.resolved_artifacts_url()),
         dataset=DatasetStore(settings.resolved_dataset_dir()),
-        proposer=proposer,
+        proposer=make_proposer(settings),
     )

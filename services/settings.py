@@ -19,6 +19,13 @@ class Settings(BaseSettings):
     ray_address: str = Field("", description="Ray cluster to join ('auto', 'ray://host:10001'); empty = local")
     ray_num_cpus: int | None = Field(None, description="CPUs of a local Ray instance (None: all)")
 
+    # Prompt proposal: the built-in grammar, or an OpenAI-compatible chat endpoint.
+    proposer: str = Field("grammar", pattern="^(grammar|openai)$")
+    llm_base_url: str = "http://127.0.0.1:8000/v1"
+    llm_model: str = ""
+    llm_api_key: str = ""
+    llm_timeout_s: float = 60.0
+
     # Dispatcher.
     max_in_flight: int = 16
     max_attempts: int = 3

@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 from api.deps import IdPath, IdQuery, ReadAccess, ServicesDep, SessionDep, WriteKey
 from api.schemas.actions import BatchCreate
 from api.schemas.responses import BatchOut, BatchPage
+from pipeline.prompts.proposal import ProposalError
 from services import queries, records
 from services.lifecycle import TERMINAL
 from services.models import Batch, Prompt
@@ -57,7 +58,10 @@ def submit_batch(
     if body.propose is not None:
         if services.proposer is None:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "no prompt proposer is configured")
-        prompts = services.proposer(body.propose, body.settings.seed)
+        try:
+            prompts = services.proposer(body.propose, body.settings.seed)
+        except ProposalError as exc:  # the LLM endpoint is down or talks nonsense: say so, keep nothing
+            raise HTTPException(status.HTTP_502_BAD_GATEWAY, f"prompt proposer failed: {exc}") from exc
     else:
         prompts = [
             PromptIn(p.text, {k: v for k, v in (("instruction", p.instruction), ("description", p.description)) if v})

@@ -186,3 +186,16 @@ def test_the_openapi_document_is_clean(client):
     ]:
         assert path in paths, path
     assert "Idempotency-Key" in str(paths["/api/v1/batches"]["post"]["parameters"])
+
+
+def test_propose_n_uses_the_configured_proposer(client, services, auth):
+    from services.container import make_proposer
+
+    services.proposer = make_proposer(services.settings)
+    body = {"propose": 12, "candidates_per_prompt": 2, "settings": {"seed": 3}}
+    batch = client.post("/api/v1/batches", json=body, headers=auth).json()
+    assert batch["prompts"] == 12 and batch["motions"] == 24
+    motion = client.get("/api/v1/motions", params={"batch_id": batch["id"], "limit": 1}).json()["items"][0]
+    details = client.get(f"/api/v1/motions/{motion['id']}").json()["prompt_details"]
+    assert details["generation_prompt"].startswith("Using the given image") and details["instruction"]
+    assert details["behaviours"]
