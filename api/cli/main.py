@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from api.cli import control, motion, robot, serve
+from api.cli import control, generate, motion, robot, serve
 from services.logs import configure_logging
 
 app = typer.Typer(
@@ -28,6 +28,9 @@ def _main(
 app.add_typer(motion.app, name="motion")
 app.add_typer(robot.app, name="robot")
 app.add_typer(control.apikey_app, name="apikey")
+app.add_typer(generate.prompts_app, name="prompts")
+app.command()(generate.generate)
+app.command("generate-finetune-set")(generate.generate_finetune_set)
 app.command()(control.submit)
 app.command()(control.status)
 app.command()(control.cancel)

@@ -58,10 +58,10 @@ class BehaviourCall:
         return text.format(side=self.side, direction=self.direction)
 
     def _manner(self) -> str:
-        words = [self.amplitude, self.tempo]
-        if self.repetitions > 1:
-            words.insert(0, REPETITION_WORDS[self.repetitions])
-        return " ".join(w for w in words if w)
+        """ "twice", "gently", "twice, gently and quickly"."""
+        how = " and ".join(w for w in (self.amplitude, self.tempo) if w)
+        count = REPETITION_WORDS[self.repetitions] if self.repetitions > 1 else ""
+        return ", ".join(w for w in (count, how) if w)
 
     def clause(self) -> str:
         return " ".join(w for w in (self._fill(self.behaviour.clause), self._manner()) if w)

@@ -27,10 +27,10 @@ def add_floor(spec: mujoco.MjSpec) -> None:
         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
         width=256,
         height=256,
-        rgb1=[0.16, 0.19, 0.23],
-        rgb2=[0.11, 0.13, 0.16],
+        rgb1=[0.40, 0.43, 0.47],  # mid grey: black feet and the silver body both stand out
+        rgb2=[0.33, 0.36, 0.40],
         mark=mujoco.mjtMark.mjMARK_EDGE,
-        markrgb=[0.35, 0.38, 0.42],
+        markrgb=[0.50, 0.53, 0.57],
     )
     material = spec.add_material(name="unimo_floor", reflectance=0.25, texrepeat=[6, 6], texuniform=True)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "unimo_floor"
@@ -51,8 +51,8 @@ def add_sky(spec: mujoco.MjSpec) -> None:
         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
         width=256,
         height=1536,
-        rgb1=[0.42, 0.47, 0.53],
-        rgb2=[0.08, 0.09, 0.11],
+        rgb1=[0.30, 0.33, 0.38],
+        rgb2=[0.12, 0.13, 0.15],
     )
 
 
@@ -94,6 +94,8 @@ def decorate(spec: mujoco.MjSpec, description: RobotDescription) -> mujoco.MjSpe
         add_sky(spec)
     if not spec.lights:
         add_lights(spec)
+    spec.visual.quality.offsamples = 0  # no multisampling: 2× faster offscreen (renderers may ask for it)
+    spec.visual.rgba.haze = [0.30, 0.33, 0.37, 1.0]  # the horizon fades into the sky, not into white
     spec.visual.headlight.ambient = [0.35, 0.35, 0.37]
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
     spec.visual.headlight.specular = [0.15, 0.15, 0.15]

@@ -45,9 +45,9 @@ landmarks:
 camera:
   # The canonical fixed camera: looks at the standing robot from the front-left, slightly above.
   lookat: [0.0, 0.0, 0.2]
-  distance: 1.8
+  distance: 1.35
   azimuth: -140.0    # degrees, MuJoCo free-camera convention (view direction; -140 sees the front-left)
-  elevation: -15.0   # degrees; negative looks down
+  elevation: -18.0   # degrees; negative looks down
   fovy: 45.0
   width: 832
   height: 480

@@ -1,0 +1,88 @@
+"""Offscreen MuJoCo rendering of robot states from a pinhole camera (EGL, else OSMesa).
+
+Shadows are off (≈10× faster offscreen, and the cameras are fixed). A camera other than the robot's
+canonical one is added to a copy of the scene, so every view renders exactly as its Camera says.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import mujoco
+import numpy as np
+
+from pipeline.robot.camera import Camera
+from pipeline.robot.model import Robot
+from pipeline.robot.scene import CANONICAL_CAMERA, add_camera
+
+
+def _check_offscreen_backend() -> None:
+    from mujoco.rendering.classic import gl_context
+
+    if not getattr(gl_context, "_MUJOCO_GL", "x"):
+        raise RuntimeError(
+            "mujoco was imported before MUJOCO_GL was set, so it has no offscreen OpenGL: import pipeline "
+            "first or run with MUJOCO_GL=egl (or osmesa)"
+        )
+
+
+class SceneRenderer:
+    """Renders states of one robot from one camera; reuse it for many frames."""
+
+    def __init__(self, robot: Robot, camera: Camera | None = None, antialias: bool = False):
+        """`antialias` renders with 4× multisampling: smoother edges, about twice the time."""
+        _check_offscreen_backend()
+        self.robot = robot
+        self.camera = camera or robot.canonical_camera
+        canonical = camera is None or camera == robot.canonical_camera
+        if canonical and not antialias:
+            self.model, self.camera_name = robot.model, CANONICAL_CAMERA
+        else:
+            spec = robot.spec.copy()
+            if antialias:
+                spec.visual.quality.offsamples = 4
+            self.camera_name = CANONICAL_CAMERA
+            if not canonical:
+                add_camera(spec, self.camera, name="view")
+                self.camera_name = "view"
+            self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._renderer = mujoco.Renderer(self.model, self.camera.height, self.camera.width)
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[3] = 0  # collision primitives stay invisible
+
+    def render(self, state: np.ndarray) -> np.ndarray:
+        """One RGB frame (H, W, 3) uint8 of a 19-D state."""
+        self.data.qpos[:] = self.robot.state_to_qpos(state)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        self._renderer.update_scene(self.data, camera=self.camera_name, scene_option=self._option)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        return self._renderer.render()
+
+    def background(self) -> np.ndarray:
+        """The scene without the robot (its geoms made transparent for one frame): a background plate."""
+        robot_geoms = np.isin(self.model.geom_bodyid, self.robot.body_ids)
+        alpha = self.model.geom_rgba[robot_geoms, 3].copy()
+        mat_alpha = self.model.mat_rgba[:, 3].copy()
+        self.model.geom_rgba[robot_geoms, 3] = 0.0
+        used = self.model.geom_matid[robot_geoms]
+        self.model.mat_rgba[used[used >= 0], 3] = 0.0
+        try:
+            return self.render(self.robot.default_state())
+        finally:
+            self.model.geom_rgba[robot_geoms, 3] = alpha
+            self.model.mat_rgba[:, 3] = mat_alpha
+
+    def frames(self, states: np.ndarray) -> Iterator[np.ndarray]:
+        for state in states:
+            yield self.render(state)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def __enter__(self) -> SceneRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

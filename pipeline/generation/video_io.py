@@ -1,0 +1,110 @@
+"""Video files: H.264 mp4 (yuv420p, plays in browsers and common players) and their metadata.
+
+Every generated video sits beside a ``.json`` with what later stages need and a reader can check:
+fps, resolution, frame count, the camera (intrinsics and extrinsics), seed, prompt texts, generator.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import imageio_ffmpeg
+import numpy as np
+
+from pipeline.robot.camera import Camera
+
+
+class VideoError(ValueError):
+    """A video or its metadata is missing, unreadable or inconsistent."""
+
+
+@dataclass(frozen=True)
+class VideoMeta:
+    fps: float
+    width: int
+    height: int
+    num_frames: int
+    camera: dict[str, Any]
+    seed: int
+    prompt: dict[str, Any]  # text, generation_prompt, description, instruction
+    generator: str
+    robot: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def camera_model(self) -> Camera:
+        return Camera.from_dict(self.camera)
+
+    def write(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(asdict(self), indent=2, sort_keys=True))
+        return path
+
+    @staticmethod
+    def read(path: str | Path) -> VideoMeta:
+        try:
+            data = json.loads(Path(path).read_text())
+            meta = VideoMeta(**data)
+        except (OSError, json.JSONDecodeError, TypeError) as exc:
+            raise VideoError(f"{path}: unreadable video metadata: {exc}") from exc
+        if meta.fps <= 0 or meta.width <= 0 or meta.height <= 0 or meta.num_frames <= 0:
+            raise VideoError(f"{path}: fps, resolution and frame count must be positive")
+        camera = meta.camera_model()
+        if (camera.width, camera.height) != (meta.width, meta.height):
+            raise VideoError(
+                f"{path}: camera resolution {camera.width}×{camera.height} ≠ video {meta.width}×{meta.height}"
+            )
+        return meta
+
+
+def write_mp4(frames: Iterable[np.ndarray], path: str | Path, fps: float, quality_crf: int = 18) -> int:
+    """Encode RGB frames (H, W, 3 uint8); returns the number written. Width and height must be even."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = None
+    count = 0
+    try:
+        for frame in frames:
+            if writer is None:
+                h, w = frame.shape[:2]
+                if h % 2 or w % 2:
+                    raise VideoError(f"frame size {w}×{h} must be even for H.264")
+                writer = imageio_ffmpeg.write_frames(
+                    str(path),
+                    (w, h),
+                    fps=fps,
+                    codec="libx264",
+                    pix_fmt_out="yuv420p",
+                    macro_block_size=2,
+                    output_params=["-crf", str(quality_crf), "-preset", "veryfast", "-movflags", "+faststart"],
+                    ffmpeg_log_level="error",
+                )
+                writer.send(None)
+            writer.send(np.ascontiguousarray(frame, dtype=np.uint8))
+            count += 1
+    finally:
+        if writer is not None:
+            writer.close()
+    if count == 0:
+        raise VideoError("no frames to write")
+    return count
+
+
+def read_video(path: str | Path) -> tuple[np.ndarray, float]:
+    """All frames (T, H, W, 3) uint8 RGB and the fps; clear errors for missing or broken files."""
+    path = Path(path)
+    if not path.is_file():
+        raise VideoError(f"{path}: no such video")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
+        info = next(reader)
+        w, h = info["size"]
+        frames = [np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3) for buf in reader]
+    except (RuntimeError, OSError, StopIteration) as exc:
+        raise VideoError(f"{path}: unreadable video: {exc}") from exc
+    if not frames:
+        raise VideoError(f"{path}: the video has no frames")
+    return np.stack(frames), float(info["fps"])
