@@ -94,6 +94,18 @@ def _visual(body: mujoco.MjsBody, material: str, **kwargs: object) -> mujoco.Mjs
     return body.add_geom(group=2, contype=0, conaffinity=0, material=material, **kwargs)
 
 
+def _hinge(body: mujoco.MjsBody, name: str, axis: list[int], limits: tuple[float, float]) -> None:
+    body.add_joint(
+        name=name,
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        range=list(limits),
+        damping=JOINT_DAMPING,
+        armature=JOINT_ARMATURE,
+        frictionloss=JOINT_FRICTIONLOSS,
+    )
+
+
 _Y_CYLINDER = [0.707107, 0.707107, 0.0, 0.0]  # cylinder axis along y
 _X_CYLINDER = [0.707107, 0.0, 0.707107, 0.0]  # cylinder axis along x
 
@@ -139,15 +151,7 @@ def build_go2_spec() -> mujoco.MjSpec:
         right = leg[1] == "R"
         hip = base.add_body(name=f"{leg}_hip", pos=_mirror(HIP_OFFSET, rear, right))
         _set_inertial(hip, HIP_FL.mirrored(rear, right))
-        hip.add_joint(
-            name=f"{leg}_hip_joint",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[1, 0, 0],
-            range=list(ABDUCTION_RANGE),
-            damping=JOINT_DAMPING,
-            armature=JOINT_ARMATURE,
-            frictionloss=JOINT_FRICTIONLOSS,
-        )
+        _hinge(hip, f"{leg}_hip_joint", [1, 0, 0], ABDUCTION_RANGE)
         side = -1.0 if right else 1.0
         _collision(
             hip, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.046, 0.02, 0], pos=[0, side * 0.08, 0], quat=_Y_CYLINDER
@@ -171,15 +175,7 @@ def build_go2_spec() -> mujoco.MjSpec:
 
         thigh = hip.add_body(name=f"{leg}_thigh", pos=_mirror(THIGH_OFFSET, False, right))
         _set_inertial(thigh, THIGH_L.mirrored(False, right))
-        thigh.add_joint(
-            name=f"{leg}_thigh_joint",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0, 1, 0],
-            range=list(REAR_THIGH_RANGE if rear else FRONT_THIGH_RANGE),
-            damping=JOINT_DAMPING,
-            armature=JOINT_ARMATURE,
-            frictionloss=JOINT_FRICTIONLOSS,
-        )
+        _hinge(thigh, f"{leg}_thigh_joint", [0, 1, 0], REAR_THIGH_RANGE if rear else FRONT_THIGH_RANGE)
         _collision(
             thigh,
             type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -192,15 +188,7 @@ def build_go2_spec() -> mujoco.MjSpec:
 
         calf = thigh.add_body(name=f"{leg}_calf", pos=list(CALF_OFFSET))
         _set_inertial(calf, CALF_L.mirrored(False, right))
-        calf.add_joint(
-            name=f"{leg}_calf_joint",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0, 1, 0],
-            range=list(CALF_RANGE),
-            damping=JOINT_DAMPING,
-            armature=JOINT_ARMATURE,
-            frictionloss=JOINT_FRICTIONLOSS,
-        )
+        _hinge(calf, f"{leg}_calf_joint", [0, 1, 0], CALF_RANGE)
         radius, x, quat = CALF_UPPER_COLLISION.get(leg, CALF_UPPER_COLLISION["default"])
         _collision(calf, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[radius, 0.06, 0], pos=[x, 0, -0.06], quat=quat)
         _collision(
