@@ -1,6 +1,6 @@
 """A contact sheet of choreographed behaviours from the canonical camera (the README's picture).
 
-    .venv/bin/python bench/contact_sheet.py bench/figures/contact_sheet.png
+.venv/bin/python bench/contact_sheet.py bench/figures/contact_sheet.png
 """
 
 from __future__ import annotations
@@ -17,8 +17,16 @@ from pipeline.generation.render import SceneRenderer
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.robot.model import load_robot
 
-PROMPTS = ["sit down", "beg", "wave your left paw", "play bow", "rear up", "scratch with your right hind leg",
-           "jump", "spin around to the left"]
+PROMPTS = [
+    "sit down",
+    "beg",
+    "wave your left paw",
+    "play bow",
+    "rear up",
+    "scratch with your right hind leg",
+    "jump",
+    "spin around to the left",
+]
 TILE = (312, 180)
 
 

@@ -1,6 +1,6 @@
 """Rendering figures (printed): seconds for a 240-frame 832×480 clip end to end, and render fps.
 
-    .venv/bin/python bench/render.py [--frames 240] [--antialias]
+.venv/bin/python bench/render.py [--frames 240] [--antialias]
 """
 
 from __future__ import annotations
@@ -49,14 +49,18 @@ def main() -> None:
             write_mp4(frames, Path(tmp) / "v.mp4", 24.0)
             t_encode = time.perf_counter() - t0
         label = "4× MSAA" if antialias else "no MSAA (default)"
-        print(f"{len(states)} frames 832×480, {label}: render {t_render:.2f} s ({len(states) / t_render:.1f} fps), "
-              f"encode H.264 {t_encode:.2f} s")
+        print(
+            f"{len(states)} frames 832×480, {label}: render {t_render:.2f} s ({len(states) / t_render:.1f} fps), "
+            f"encode H.264 {t_encode:.2f} s"
+        )
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         out = SimGenerator(robot).generate(parse_prompt(PROMPT), None, robot.canonical_camera, 0, Path(tmp))
         total = time.perf_counter() - t0
-    print(f"end to end `sim` generate ({out.meta.num_frames} frames: choreograph, render, encode while rendering, "
-          f"metadata, truth, reference): {total:.2f} s")
+    print(
+        f"end to end `sim` generate ({out.meta.num_frames} frames: choreograph, render, encode while rendering, "
+        f"metadata, truth, reference): {total:.2f} s"
+    )
 
 
 if __name__ == "__main__":
