@@ -1,6 +1,6 @@
 """Rendering figures (printed): seconds for a 240-frame 832×480 clip end to end, and render fps.
 
-.venv/bin/python bench/render.py [--frames 240] [--antialias]
+.venv/bin/python bench/render.py [--frames 240]
 """
 
 from __future__ import annotations
