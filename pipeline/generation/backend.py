@@ -54,7 +54,7 @@ def prompt_record(proposal: Proposal) -> dict[str, object]:
         "generation_prompt": proposal.generation_prompt,
         "description": proposal.description,
         "instruction": proposal.instruction,
-        **{"behaviours": proposal.details()["behaviours"]},
+        "behaviours": proposal.details()["behaviours"],
     }
 
 
