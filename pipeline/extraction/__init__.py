@@ -1,0 +1,1 @@
+"""From video to 3D reference trajectory: keypoint model and kinematic fitting."""

@@ -1,0 +1,221 @@
+"""Kinematic fitting: per-frame root pose and 12 joints from 2D landmarks seen by a known camera.
+
+1. Root pose per frame from the landmarks that are rigid on the anchor body (PnP), frame 0 anchored
+   to the canonical standing pose; orientations made continuous (no quaternion sign flips).
+2. All frames at once in torch (CPU or GPU): confidence-weighted robust reprojection error through
+   the robot's forward kinematics and the pinhole camera, plus temporal smoothness, joint limits and
+   the floor; then feet found in stance (low and still) are held on the floor without sliding.
+
+The result is resampled to the motion rate (50 Hz) and reports per-frame reprojection error in pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import torch
+
+from pipeline import rotations as rot
+from pipeline.motion import Motion
+from pipeline.motion.resample import resample
+from pipeline.robot.camera import Camera
+from pipeline.robot.kinematics import ForwardKinematics
+from pipeline.robot.model import Robot
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    iterations: int = 300
+    contact_iterations: int = 150
+    learning_rate: float = 0.02
+    huber_px: float = 4.0  # robust reprojection: quadratic below, linear above
+    smooth_weight: float = 2e3  # on root and joint accelerations (per frame², units of rad or m)
+    limit_weight: float = 1e4
+    floor_weight: float = 1e4
+    contact_weight: float = 3e3
+    contact_height: float = 0.02  # m above the stance height: a foot this low and ...
+    contact_speed: float = 0.15  # m/s ... this slow is planted
+    min_confidence: float = 0.2  # below: the landmark is treated as unseen
+    output_fps: float = 50.0
+    device: str = "cpu"
+
+
+@dataclass
+class FitResult:
+    motion: Motion  # at settings.output_fps
+    frame_states: np.ndarray  # (T, 19) at the video rate
+    reprojection_px: np.ndarray  # (T,) confidence-weighted mean error per frame
+    confidences: np.ndarray  # (T, K)
+    contact: np.ndarray  # (T, 4) feet held planted
+    stats: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def mean_px(self) -> float:
+        return float(self.reprojection_px.mean())
+
+    @property
+    def max_px(self) -> float:
+        return float(self.reprojection_px.max())
+
+
+class KinematicFitter:
+    def __init__(self, robot: Robot, settings: FitSettings | None = None):
+        self.robot = robot
+        self.settings = settings or FitSettings()
+        self.fk = ForwardKinematics(robot, dtype=torch.float64, device=self.settings.device)
+        d = robot.description
+        stand = torch.as_tensor(robot.default_state(), device=self.settings.device)
+        # Landmarks fixed on the anchor body give the root pose by PnP.
+        self.rigid = np.array([i for i, lm in enumerate(d.landmarks) if self._rigid_on_anchor(lm)])
+        poses = self.fk(stand)
+        lm_world = self.fk.landmarks(stand).cpu().numpy()
+        anchor_pos = poses.pos[robot.anchor_index].cpu().numpy()
+        anchor_quat = poses.quat[robot.anchor_index].cpu().numpy()
+        self.rigid_body = rot.np_apply(
+            rot.rotate_inverse, np.tile(anchor_quat, (len(self.rigid), 1)), lm_world[self.rigid] - anchor_pos
+        )
+        self.contact_z = float(self.fk.feet(stand)[:, 2].mean())
+
+    def _rigid_on_anchor(self, point) -> bool:
+        """On the anchor body, or on a child whose joints all turn about axes through the point
+        (hip abduction points): such points move only with the root."""
+        m = self.robot.model
+        anchor = m.body(self.robot.description.anchor_body).id
+        body = m.body(point.body).id
+        if body == anchor:
+            return True
+        if m.body_parentid[body] != anchor:
+            return False
+        offset = np.asarray(point.offset)
+        joints = range(m.body_jntadr[body], m.body_jntadr[body] + m.body_jntnum[body])
+        return all(np.linalg.norm(np.cross(offset - m.jnt_pos[j], m.jnt_axis[j])) < 1e-9 for j in joints)
+
+    # --- stage 1: root poses by PnP ------------------------------------------------------------
+    def _initial_roots(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera) -> np.ndarray:
+        k = camera.intrinsics()
+        rt = camera.extrinsics()
+        r_cw, t_cw = rt[:, :3], rt[:, 3]
+        stand = self.robot.default_state()
+        roots = np.tile(stand[:7], (len(keypoints), 1))
+        previous = stand[:7]
+        for t in range(1, len(keypoints)):
+            seen = confidence[t, self.rigid] >= self.settings.min_confidence
+            root = previous.copy()
+            if seen.sum() >= 4:
+                # Initial guess: the previous frame's pose, in the camera frame.
+                r_wb = rot.np_apply(rot.to_matrix, previous[3:7])
+                r_cb = r_cw @ r_wb
+                rvec, _ = cv2.Rodrigues(r_cb)
+                tvec = (r_cw @ previous[:3] + t_cw).reshape(3, 1)
+                ok, rvec, tvec = cv2.solvePnP(
+                    self.rigid_body[seen],
+                    keypoints[t, self.rigid][seen].astype(np.float64),
+                    k,
+                    None,
+                    rvec,
+                    tvec,
+                    useExtrinsicGuess=True,
+                    flags=cv2.SOLVEPNP_ITERATIVE,
+                )
+                if ok:
+                    r_cb, _ = cv2.Rodrigues(rvec)
+                    r_wb = r_cw.T @ r_cb
+                    root[:3] = r_cw.T @ (tvec.ravel() - t_cw)
+                    quat = rot.np_apply(rot.from_matrix, r_wb)
+                    root[3:7] = quat if np.dot(quat, previous[3:7]) >= 0 else -quat
+            roots[t] = root
+            previous = root
+        return roots
+
+    # --- stage 2: everything at once -----------------------------------------------------------
+    def fit(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera, fps: float) -> FitResult:
+        s = self.settings
+        dev = s.device
+        keypoints = np.asarray(keypoints, dtype=np.float64)
+        confidence = np.where(np.asarray(confidence) >= s.min_confidence, np.asarray(confidence), 0.0)
+        frames = len(keypoints)
+        roots = self._initial_roots(keypoints, confidence, camera)
+        stand = torch.as_tensor(self.robot.default_state(), device=dev)
+        root_pos = torch.tensor(roots[1:, :3], device=dev, requires_grad=True)
+        root_quat = torch.tensor(roots[1:, 3:7], device=dev, requires_grad=True)
+        joints = torch.tensor(np.tile(self.robot.default_state()[7:], (frames - 1, 1)), device=dev, requires_grad=True)
+        target = torch.as_tensor(keypoints, device=dev)
+        weight = torch.as_tensor(confidence, device=dev)
+        lo = torch.as_tensor(self.robot.joint_limits[:, 0], device=dev)
+        hi = torch.as_tensor(self.robot.joint_limits[:, 1], device=dev)
+
+        def states() -> torch.Tensor:
+            rest = torch.cat([root_pos, rot.normalize(root_quat), joints], dim=-1)
+            return torch.cat([stand[None], rest], dim=0)  # frame 0 is the canonical standing pose
+
+        fk = self.fk
+
+        def reprojection(poses) -> torch.Tensor:
+            pixels, _ = camera.project(fk.points(poses, fk.landmark_body, fk.landmark_offset))
+            return (pixels - target).norm(dim=-1)  # (T, K)
+
+        def loss_terms(st: torch.Tensor, planted: torch.Tensor | None) -> torch.Tensor:
+            poses = fk(st)  # one FK pass serves landmarks and feet
+            err = reprojection(poses)
+            huber = torch.where(err < s.huber_px, 0.5 * err**2, s.huber_px * (err - 0.5 * s.huber_px))
+            data = (weight * huber).sum() / weight.sum().clamp_min(1e-9)
+            q = st[:, 7:]
+            accel = lambda x: x[2:] - 2 * x[1:-1] + x[:-2]  # noqa: E731
+            smooth = (
+                (accel(st[:, :3]) ** 2).sum(-1).mean()
+                + (accel(q) ** 2).sum(-1).mean()
+                + (accel(st[:, 3:7]) ** 2).sum(-1).mean()
+            )
+            limits = (torch.relu(lo - q) ** 2 + torch.relu(q - hi) ** 2).sum(-1).mean()
+            feet = fk.points(poses, fk.foot_body, fk.foot_offset)
+            floor = (torch.relu(self.contact_z - feet[..., 2]) ** 2).sum(-1).mean()
+            total = data + s.smooth_weight * smooth + s.limit_weight * limits + s.floor_weight * floor
+            if planted is not None:
+                height = ((feet[..., 2] - self.contact_z) ** 2 * planted).sum() / planted.sum().clamp_min(1)
+                both = planted[1:] * planted[:-1]
+                slide = (((feet[1:, :, :2] - feet[:-1, :, :2]) ** 2).sum(-1) * both).sum() / both.sum().clamp_min(1)
+                total = total + s.contact_weight * (height + 10 * slide)
+            return total
+
+        params = [root_pos, root_quat, joints]
+        self._optimize(params, lambda: loss_terms(states(), None), s.iterations)
+        with torch.no_grad():
+            st = states()
+            feet = self.fk.feet(st).cpu().numpy()
+        speed = np.linalg.norm(np.gradient(feet[..., :2], axis=0), axis=-1) * fps
+        planted_np = (feet[..., 2] - self.contact_z < s.contact_height) & (speed < s.contact_speed)
+        planted = torch.as_tensor(planted_np, dtype=torch.float64, device=dev)
+        self._optimize(params, lambda: loss_terms(states(), planted), s.contact_iterations)
+        with torch.no_grad():
+            st = states()
+            err = reprojection(fk(st))
+            per_frame = ((err * weight).sum(-1) / weight.sum(-1).clamp_min(1e-9)).cpu().numpy()
+        frame_states = st.detach().cpu().numpy()
+        frame_states[:, 3:7] /= np.linalg.norm(frame_states[:, 3:7], axis=1, keepdims=True)
+        frame_states[:, 7:] = np.clip(frame_states[:, 7:], self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1])
+        video_motion = Motion(frame_states, fps, name="fit")
+        motion = resample(video_motion, s.output_fps)
+        return FitResult(
+            motion,
+            frame_states,
+            per_frame,
+            confidence,
+            planted_np,
+            stats={
+                "mean_px": float(per_frame.mean()),
+                "max_px": float(per_frame.max()),
+                "planted_share": float(planted_np.mean()),
+            },
+        )
+
+    def _optimize(self, params: list[torch.Tensor], closure_loss, iterations: int) -> None:
+        optimizer = torch.optim.Adam(params, lr=self.settings.learning_rate)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations, eta_min=1e-4)
+        for _ in range(iterations):
+            optimizer.zero_grad()
+            loss = closure_loss()
+            loss.backward()
+            optimizer.step()
+            schedule.step()

@@ -1,0 +1,57 @@
+"""Kinematic fitting recovers known trajectories from their 2D landmarks under the clip's camera."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline import rotations as rot
+from pipeline.extraction.fitting import KinematicFitter
+from pipeline.generation.choreography import Choreographer
+from pipeline.motion.resample import resample
+from pipeline.prompts.proposal import parse_prompt
+from pipeline.robot.kinematics import ForwardKinematics
+
+
+@pytest.fixture(scope="module")
+def clip(go2):
+    """A choreographed clip at video rate and its exact landmark pixels from the canonical camera."""
+    truth = resample(Choreographer(go2)(parse_prompt("sit down, then wave your left paw"), seed=1).motion, 24.0)
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    pixels = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(truth.states)).numpy())
+    return truth, pixels
+
+
+def _errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float, float]:
+    mpjpe = float(np.degrees(np.abs(estimate[:, 7:] - truth[:, 7:]).mean()))
+    root_cm = float(100 * np.linalg.norm(estimate[:, :3] - truth[:, :3], axis=1).mean())
+    root_deg = float(np.degrees(rot.np_apply(rot.angle_between, estimate[:, 3:7], truth[:, 3:7]).mean()))
+    return mpjpe, root_cm, root_deg
+
+
+def test_noisy_landmarks_give_back_the_trajectory(go2, clip):
+    truth, pixels = clip
+    noisy = pixels + np.random.default_rng(0).normal(scale=1.0, size=pixels.shape)  # 1 px detector noise
+    result = KinematicFitter(go2).fit(noisy, np.ones(pixels.shape[:2]), go2.canonical_camera, fps=24.0)
+    mpjpe, root_cm, root_deg = _errors(result.frame_states, truth.states)
+    assert mpjpe < 4.0 and root_cm < 2.0 and root_deg < 2.0, (mpjpe, root_cm, root_deg)
+    assert result.mean_px < 2.5 and result.max_px < 6.0
+    np.testing.assert_allclose(result.frame_states[0], go2.default_state())  # frame 0 anchored
+    assert result.motion.fps == 50.0 and abs(result.motion.duration - truth.duration) < 0.03
+    lo, hi = go2.joint_limits.T
+    assert ((result.motion.joint_pos >= lo - 1e-9) & (result.motion.joint_pos <= hi + 1e-9)).all()
+    assert result.contact.mean() > 0.5  # most of a sit-and-wave is planted feet
+
+
+def test_unconfident_landmarks_are_ignored(go2, clip):
+    truth, pixels = clip
+    corrupted = pixels.copy()
+    confidence = np.ones(pixels.shape[:2])
+    rng = np.random.default_rng(1)
+    bad = rng.random(confidence.shape) < 0.15
+    corrupted[bad] += rng.normal(scale=80.0, size=(bad.sum(), 2))  # wild detections ...
+    confidence[bad] = 0.05  # ... that the detector doubts
+    result = KinematicFitter(go2).fit(corrupted, confidence, go2.canonical_camera, fps=24.0)
+    mpjpe, root_cm, _ = _errors(result.frame_states, truth.states)
+    assert mpjpe < 4.0 and root_cm < 2.0, (mpjpe, root_cm)
