@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from api.cli import control, generate, motion, robot, serve
+from api.cli import control, extraction, generate, motion, robot, serve
 from services.logs import configure_logging
 
 app = typer.Typer(
@@ -29,6 +29,8 @@ app.add_typer(motion.app, name="motion")
 app.add_typer(robot.app, name="robot")
 app.add_typer(control.apikey_app, name="apikey")
 app.add_typer(generate.prompts_app, name="prompts")
+app.add_typer(extraction.keypoints_app, name="keypoints")
+app.command()(extraction.extract)
 app.command()(generate.generate)
 app.command("generate-finetune-set")(generate.generate_finetune_set)
 app.command()(control.submit)

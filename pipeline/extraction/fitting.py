@@ -192,6 +192,9 @@ class KinematicFitter:
             st = states()
             err = reprojection(fk(st))
             per_frame = ((err * weight).sum(-1) / weight.sum(-1).clamp_min(1e-9)).cpu().numpy()
+        # A frame with fewer than 4 confident landmarks was not really seen: its error is unknown, not 0.
+        unseen = (confidence > 0).sum(-1) < 4
+        per_frame[unseen] = np.inf
         frame_states = st.detach().cpu().numpy()
         frame_states[:, 3:7] /= np.linalg.norm(frame_states[:, 3:7], axis=1, keepdims=True)
         frame_states[:, 7:] = np.clip(frame_states[:, 7:], self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1])
@@ -207,6 +210,7 @@ class KinematicFitter:
                 "mean_px": float(per_frame.mean()),
                 "max_px": float(per_frame.max()),
                 "planted_share": float(planted_np.mean()),
+                "unseen_frames": int(unseen.sum()),
             },
         )
 

@@ -53,12 +53,37 @@ class SceneRenderer:
 
     def render(self, state: np.ndarray) -> np.ndarray:
         """One RGB frame (H, W, 3) uint8 of a 19-D state."""
+        self._update(state)
+        return self._renderer.render()
+
+    def segment(self, state: np.ndarray) -> np.ndarray:
+        """(H, W, 2) int32: object id and object type of each pixel (-1 where nothing is hit)."""
+        self._update(state)
+        self._renderer.enable_segmentation_rendering()
+        try:
+            return self._renderer.render()
+        finally:
+            self._renderer.disable_segmentation_rendering()
+
+    def set_camera(self, camera: Camera) -> None:
+        """Move this renderer's own camera (same resolution), without rebuilding the scene."""
+        if self.camera_name == CANONICAL_CAMERA or (camera.width, camera.height) != (
+            self.camera.width,
+            self.camera.height,
+        ):
+            raise ValueError("only a renderer made with its own camera of the same resolution can move it")
+        cam = self.model.camera(self.camera_name).id
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.asarray(camera.rotation, dtype=np.float64))
+        self.model.cam_pos[cam], self.model.cam_quat[cam], self.model.cam_fovy[cam] = camera.position, quat, camera.fovy
+        self.camera = camera
+
+    def _update(self, state: np.ndarray) -> None:
         self.data.qpos[:] = self.robot.state_to_qpos(state)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
         self._renderer.update_scene(self.data, camera=self.camera_name, scene_option=self._option)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        return self._renderer.render()
 
     def background(self) -> np.ndarray:
         """The scene without the robot (its geoms made transparent for one frame): a background plate."""

@@ -55,3 +55,12 @@ def test_unconfident_landmarks_are_ignored(go2, clip):
     result = KinematicFitter(go2).fit(corrupted, confidence, go2.canonical_camera, fps=24.0)
     mpjpe, root_cm, _ = _errors(result.frame_states, truth.states)
     assert mpjpe < 4.0 and root_cm < 2.0, (mpjpe, root_cm)
+
+
+def test_frames_without_confident_landmarks_have_unknown_error(go2, clip):
+    _, pixels = clip
+    confidence = np.ones(pixels.shape[:2])
+    confidence[5:8] = 0.0
+    result = KinematicFitter(go2).fit(pixels, confidence, go2.canonical_camera, fps=24.0)
+    assert np.isinf(result.reprojection_px[5:8]).all() and np.isfinite(result.reprojection_px[:5]).all()
+    assert result.stats["unseen_frames"] == 3 and np.isinf(result.max_px)

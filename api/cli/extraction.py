@@ -1,0 +1,103 @@
+"""``unimo keypoints make-data | train`` and ``unimo extract``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from pipeline.extraction.extract import extract as run_extraction
+from pipeline.extraction.keypoints import KeypointDataset, KeypointDetector, ModelConfig, TrainSettings, train
+from pipeline.extraction.synthetic import SynthSettings, make_dataset
+from pipeline.generation.video_io import VideoError, VideoMeta
+from pipeline.motion.formats.native import write_native
+from pipeline.robot.model import load_robot
+
+keypoints_app = typer.Typer(help="The keypoint model: training data and training.", no_args_is_help=True)
+console = Console()
+err = Console(stderr=True)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[note]}"),
+        console=err,
+        transient=True,
+    )
+
+
+@keypoints_app.command("make-data")
+def make_data(
+    out: Annotated[Path, typer.Option("-o", "--out", help="Dataset folder")] = Path("runs/keypoint_data"),
+    count: Annotated[int, typer.Option(help="Rendered samples")] = 2000,
+    seed: Annotated[int, typer.Option()] = 0,
+    crop: Annotated[int, typer.Option(help="Crop side in pixels (the model's input)")] = 256,
+) -> None:
+    """Render randomised poses, views, lights and colours with their 2D landmarks and visibility."""
+    robot = load_robot("go2")
+    with _progress() as progress:
+        task = progress.add_task("rendering", total=count, note="")
+        make_dataset(
+            robot,
+            out,
+            SynthSettings(count=count, seed=seed, crop=crop),
+            progress=lambda done, total: progress.update(task, completed=done),
+        )
+    console.print(f"wrote {count} samples to {out}")
+
+
+@keypoints_app.command("train")
+def train_command(
+    data: Annotated[Path, typer.Option(help="Dataset folder from `unimo keypoints make-data`")] = Path(
+        "runs/keypoint_data"
+    ),
+    out: Annotated[Path, typer.Option("-o", "--out", help="Checkpoint folder")] = Path("runs/keypoint_model"),
+    steps: Annotated[int, typer.Option()] = 3000,
+    batch: Annotated[int, typer.Option()] = 32,
+    device: Annotated[str, typer.Option(help="cpu or cuda")] = "cpu",
+    resume: Annotated[bool, typer.Option(help="Continue from latest.pt if present")] = True,
+) -> None:
+    """Train the heatmap keypoint model; checkpoints record the landmark set and crop size."""
+    dataset = KeypointDataset(data)
+    with _progress() as progress:
+        task = progress.add_task("training", total=steps, note="")
+        final = train(
+            dataset,
+            out,
+            TrainSettings(steps=steps, batch=batch, device=device),
+            ModelConfig(landmarks=len(dataset.info["landmarks"]), crop=dataset.info["crop"]),
+            resume,
+            progress=lambda step, total, loss: progress.update(task, completed=step, note=f"loss {loss:.3f}"),
+        )
+    console.print(f"wrote {final}")
+
+
+def extract(
+    video: Annotated[Path, typer.Argument(help="An mp4 from a generator")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="Motion file to write (.npz)")] = Path("motion.npz"),
+    camera: Annotated[Path | None, typer.Option(help="Video metadata JSON (default: VIDEO with .json)")] = None,
+    model: Annotated[Path, typer.Option(help="Keypoint model checkpoint")] = Path("runs/keypoint_model/keypoints.pt"),
+) -> None:
+    """Recover the 3D trajectory of a video and print its reprojection error summary."""
+    robot = load_robot("go2")
+    try:
+        meta = VideoMeta.read(camera or video.with_suffix(".json"))
+        if not model.exists():
+            raise VideoError(f"no keypoint model at {model}: train one with `unimo keypoints train`")
+        result = run_extraction(robot, KeypointDetector(model), video, meta)
+    except (VideoError, ValueError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(1) from exc
+    write_native(result.fit.motion.with_meta(source=str(video)), out, robot.description.joints)
+    console.print(
+        f"{out}: {result.fit.motion.num_frames} frames at 50 Hz; reprojection mean "
+        f"{result.fit.mean_px:.2f} px, max {result.fit.max_px:.2f} px; feet planted "
+        f"{100 * result.fit.contact.mean():.0f} % of the time"
+    )

@@ -1,0 +1,262 @@
+"""Heatmap keypoint model (SimpleBaselines-style), its training loop and batched video inference.
+
+A small residual backbone (stride 32, built here, no downloaded weights) and three transposed
+convolutions up to stride 4 give one heatmap per landmark. The model reads top-down crops of the
+robot; inference follows the robot through a clip by cropping each frame around the previous frame's
+landmarks, starting from frame 0 (the canonical standing pose, whose landmarks the camera predicts).
+Checkpoints record the landmark names and the crop size with the weights.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from pipeline.extraction.synthetic import crop_box, crop_image
+
+STRIDE = 4
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    landmarks: int = 20
+    widths: tuple[int, ...] = (32, 64, 128, 256)
+    blocks: tuple[int, ...] = (2, 2, 2, 2)
+    head: int = 128
+    crop: int = 256
+
+
+class _Block(nn.Module):
+    def __init__(self, cin: int, cout: int, stride: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(cin, cout, 3, stride, 1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, 1, 1, bias=False),
+            nn.BatchNorm2d(cout),
+        )
+        self.skip = (
+            nn.Identity()
+            if stride == 1 and cin == cout
+            else nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout))
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.body(x) + self.skip(x))
+
+
+class HeatmapNet(nn.Module):
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+        w = config.widths
+        layers: list[nn.Module] = [
+            nn.Conv2d(3, w[0], 7, 2, 3, bias=False),
+            nn.BatchNorm2d(w[0]),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2, 1),
+        ]
+        cin = w[0]
+        for i, (cout, n) in enumerate(zip(w, config.blocks, strict=True)):
+            for b in range(n):
+                layers.append(_Block(cin, cout, 2 if (b == 0 and i > 0) else 1))
+                cin = cout
+        self.backbone = nn.Sequential(*layers)  # stride 32
+        up: list[nn.Module] = []
+        for _ in range(3):  # → stride 4
+            up += [
+                nn.ConvTranspose2d(cin, config.head, 4, 2, 1, bias=False),
+                nn.BatchNorm2d(config.head),
+                nn.ReLU(inplace=True),
+            ]
+            cin = config.head
+        self.head = nn.Sequential(*up, nn.Conv2d(cin, config.landmarks, 1))
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) in [0, 1] → (B, K, S/4, S/4) heatmaps."""
+        mean = images.new_tensor([0.45, 0.45, 0.45]).view(1, 3, 1, 1)
+        return self.head(self.backbone((images - mean) / 0.25))
+
+
+def target_heatmaps(keypoints: np.ndarray, weight: np.ndarray, size: int, sigma: float = 2.0) -> np.ndarray:
+    """Gaussian targets (B, K, size, size) for keypoints in heatmap pixels; zero where weight is 0."""
+    grid = np.arange(size, dtype=np.float32)
+    gx = np.exp(-((grid[None, None, :] - keypoints[..., :1]) ** 2) / (2 * sigma**2))
+    gy = np.exp(-((grid[None, None, :] - keypoints[..., 1:]) ** 2) / (2 * sigma**2))
+    return (gy[..., :, None] * gx[..., None, :]) * (weight[..., None, None] > 0)
+
+
+def decode(heatmaps: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Peak of each heatmap refined to sub-pixel by a parabola through the log of its neighbours
+    (exact for a Gaussian): (B, K, 2) crop pixels and (B, K) confidences (the peak height)."""
+    b, k, _, w = heatmaps.shape
+    conf, idx = heatmaps.reshape(b, k, -1).max(dim=-1)
+    yi, xi = idx // w, idx % w
+    logs = torch.log(torch.nn.functional.pad(heatmaps, (1, 1, 1, 1)).clamp_min(1e-6))
+    bi, ki = torch.arange(b)[:, None], torch.arange(k)[None]
+
+    def at(dy: int, dx: int) -> torch.Tensor:
+        return logs[bi, ki, yi + 1 + dy, xi + 1 + dx]
+
+    def offset(minus: torch.Tensor, centre: torch.Tensor, plus: torch.Tensor) -> torch.Tensor:
+        curvature = (2 * centre - minus - plus).clamp_min(1e-6)
+        return (0.5 * (plus - minus) / curvature).clamp(-0.5, 0.5)
+
+    centre = at(0, 0)
+    x = xi.float() + offset(at(0, -1), centre, at(0, 1))
+    y = yi.float() + offset(at(-1, 0), centre, at(1, 0))
+    pixels = (torch.stack([x, y], -1) + 0.5) * STRIDE  # heatmap cell centres → crop pixels
+    return pixels.cpu().numpy(), conf.clamp(0, 1).cpu().numpy()
+
+
+# --- training ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrainSettings:
+    steps: int = 3000
+    batch: int = 32
+    learning_rate: float = 2e-3
+    checkpoint_every: int = 500
+    device: str = "cpu"
+    seed: int = 0
+
+
+class KeypointDataset:
+    """The on-disk dataset of pipeline/extraction/synthetic.py, loaded into memory."""
+
+    def __init__(self, root: str | Path):
+        root = Path(root)
+        self.info = json.loads((root / "info.json").read_text())
+        ann = np.load(root / "annotations.npz")
+        self.keypoints, self.visible = ann["keypoints"], ann["visible"]
+        self.images = np.stack(
+            [cv2.imread(str(root / "images" / f"{i:06d}.jpg"))[:, :, ::-1] for i in range(self.info["count"])]
+        )
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def _augment(images: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    gain = rng.uniform(0.75, 1.25, size=(len(images), 1, 1, 3))
+    bias = rng.uniform(-20, 20, size=(len(images), 1, 1, 1))
+    return np.clip(images * gain + bias, 0, 255)
+
+
+def train(
+    data: KeypointDataset,
+    out_dir: Path,
+    settings: TrainSettings = TrainSettings(),
+    config: ModelConfig | None = None,
+    resume: bool = True,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> Path:
+    """Train (or resume) and write checkpoints; returns the final checkpoint's path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config = config or ModelConfig(landmarks=len(data.info["landmarks"]), crop=data.info["crop"])
+    torch.manual_seed(settings.seed)
+    rng = np.random.default_rng(settings.seed)
+    model = HeatmapNet(config).to(settings.device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=1e-4)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, settings.learning_rate, total_steps=settings.steps)
+    step = 0
+    latest = out_dir / "latest.pt"
+    if resume and latest.exists():
+        state = torch.load(latest, map_location=settings.device, weights_only=False)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        schedule.load_state_dict(state["schedule"])
+        step = state["step"]
+    size = config.crop // STRIDE
+    weights = np.where(data.visible, 1.0, 0.5).astype(np.float32)
+    inside = ((data.keypoints >= 0) & (data.keypoints < config.crop)).all(-1)
+    weights *= inside
+    model.train()
+    while step < settings.steps:
+        idx = rng.choice(len(data), size=min(settings.batch, len(data)), replace=False)
+        images = torch.as_tensor(_augment(data.images[idx], rng), dtype=torch.float32, device=settings.device)
+        images = images.permute(0, 3, 1, 2) / 255.0
+        kp = data.keypoints[idx] / STRIDE - 0.5
+        target = torch.as_tensor(target_heatmaps(kp, weights[idx], size), device=settings.device)
+        w = torch.as_tensor(weights[idx], device=settings.device)[..., None, None]
+        loss = (((model(images) - target) ** 2) * w).mean() * 1000
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        schedule.step()
+        step += 1
+        if progress is not None:
+            progress(step, settings.steps, loss.item())
+        if step % settings.checkpoint_every == 0 or step == settings.steps:
+            save_checkpoint(latest, model, data.info["landmarks"], optimizer, schedule, step)
+    final = out_dir / "keypoints.pt"
+    save_checkpoint(final, model, data.info["landmarks"], step=step)
+    return final
+
+
+def save_checkpoint(
+    path: Path,
+    model: HeatmapNet,
+    landmarks: list[str],
+    optimizer=None,
+    schedule=None,
+    step: int = 0,
+) -> None:
+    state = {
+        "format": "unimo.keypoint-model/1",
+        "config": asdict(model.config),
+        "landmarks": list(landmarks),
+        "model": model.state_dict(),
+        "step": step,
+    }
+    if optimizer is not None:
+        state.update(optimizer=optimizer.state_dict(), schedule=schedule.state_dict())
+    tmp = Path(f"{path}.tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+# --- inference -----------------------------------------------------------------------------------
+class KeypointDetector:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        if state.get("format") != "unimo.keypoint-model/1":
+            raise ValueError(f"{checkpoint}: not a unimo keypoint model")
+        config = state["config"]
+        self.config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
+        self.landmarks: list[str] = state["landmarks"]
+        self.device = device
+        self.model = HeatmapNet(self.config).to(device).eval()
+        self.model.load_state_dict(state["model"])
+
+    @torch.no_grad()
+    def detect_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        images = torch.as_tensor(crops, dtype=torch.float32, device=self.device).permute(0, 3, 1, 2) / 255.0
+        return decode(self.model(images))
+
+    def track(
+        self, frames: np.ndarray, first: np.ndarray, padding: float = 1.3, min_confidence: float = 0.2
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
+        expected landmark pixels of frame 0 (the canonical standing pose projected by the camera)."""
+        keypoints = np.zeros((len(frames), len(self.landmarks), 2))
+        confidence = np.zeros((len(frames), len(self.landmarks)))
+        previous = np.asarray(first, dtype=np.float64)
+        for t, frame in enumerate(frames):
+            box = crop_box(previous, padding)
+            crop = crop_image(frame, box, self.config.crop)
+            pixels, conf = self.detect_crops(crop[None])
+            keypoints[t] = pixels[0] * box[2] / self.config.crop + box[:2]
+            confidence[t] = conf[0]
+            good = confidence[t] >= min_confidence
+            if good.sum() >= 4:
+                previous = keypoints[t][good]
+        return keypoints, confidence

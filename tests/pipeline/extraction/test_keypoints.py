@@ -1,0 +1,81 @@
+"""Synthetic keypoint data and the heatmap model: labels that match the renders, a training loop that
+learns, checkpoints that carry their landmark set, inference that follows a clip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.extraction.keypoints import (
+    HeatmapNet,
+    KeypointDataset,
+    KeypointDetector,
+    ModelConfig,
+    TrainSettings,
+    decode,
+    target_heatmaps,
+    train,
+)
+from pipeline.extraction.synthetic import SynthSettings, make_dataset
+
+TINY = dict(widths=(8, 16, 32, 64), blocks=(1, 1, 1, 1), head=32)
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(go2, tmp_path_factory):
+    return make_dataset(go2, tmp_path_factory.mktemp("kp"), SynthSettings(count=48, seed=2, crop=128))
+
+
+def test_the_dataset_labels_every_landmark_with_visibility(go2, dataset_dir):
+    data = KeypointDataset(dataset_dir)
+    assert data.images.shape == (48, 128, 128, 3)
+    assert data.keypoints.shape == (48, len(go2.description.landmarks), 2)
+    assert data.info["landmarks"] == list(go2.description.landmark_names)
+    assert 0.5 < data.visible.mean() < 0.98  # most landmarks are seen, some are hidden by the body
+    # A visible landmark sits on the robot, not on the grey floor: the crop is not floor-coloured there.
+    pixels = data.keypoints.round().astype(int).clip(0, 127)
+    for i in range(8):
+        for k in np.flatnonzero(data.visible[i])[:5]:
+            r, g, b = data.images[i, pixels[i, k, 1], pixels[i, k, 0]].astype(int)
+            assert not (abs(r - g) < 12 and abs(g - b) < 14 and 70 < r < 125), (i, k)
+
+
+def test_decode_finds_subpixel_peaks():
+    kp = np.array([[[10.3, 20.7], [5.0, 5.0]]], dtype=np.float32)
+    heat = torch.as_tensor(target_heatmaps(kp, np.ones((1, 2)), 32))
+    pixels, conf = decode(heat)
+    np.testing.assert_allclose(pixels / 4 - 0.5, kp, atol=0.15)
+    assert (conf > 0.9).all()
+
+
+def test_training_lowers_the_loss_and_checkpoints_round_trip(dataset_dir, tmp_path):
+    data = KeypointDataset(dataset_dir)
+    config = ModelConfig(landmarks=20, crop=128, **TINY)
+    losses: list[float] = []
+    ckpt = train(
+        data,
+        tmp_path,
+        TrainSettings(steps=40, batch=16, checkpoint_every=20, learning_rate=3e-3),
+        config,
+        progress=lambda step, total, loss: losses.append(loss),
+    )
+    assert np.mean(losses[-8:]) < 0.7 * np.mean(losses[:8])
+    detector = KeypointDetector(ckpt)
+    assert detector.landmarks == data.info["landmarks"] and detector.config.crop == 128
+    pixels, conf = detector.detect_crops(data.images[:3])
+    assert pixels.shape == (3, 20, 2) and conf.shape == (3, 20)
+    again = train(data, tmp_path, TrainSettings(steps=40, batch=16), config)  # resumes: nothing left to do
+    assert torch.load(again, weights_only=False)["step"] == 40
+
+
+def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp_path):
+    model = HeatmapNet(ModelConfig(landmarks=20, crop=128, **TINY))
+    from pipeline.extraction.keypoints import save_checkpoint
+
+    save_checkpoint(tmp_path / "m.pt", model, list(go2.description.landmark_names))
+    detector = KeypointDetector(tmp_path / "m.pt")
+    frames = np.zeros((5, 480, 832, 3), dtype=np.uint8)
+    first = np.random.default_rng(0).uniform([300, 150], [500, 350], size=(20, 2))
+    kp, conf = detector.track(frames, first)
+    assert kp.shape == (5, 20, 2) and conf.shape == (5, 20) and np.isfinite(kp).all()
