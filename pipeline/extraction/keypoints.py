@@ -86,12 +86,12 @@ class HeatmapNet(nn.Module):
         return self.head(self.backbone((images - mean) / 0.25))
 
 
-def target_heatmaps(keypoints: np.ndarray, weight: np.ndarray, size: int, sigma: float = 2.0) -> np.ndarray:
+def target_heatmaps(keypoints: torch.Tensor, weight: torch.Tensor, size: int, sigma: float = 2.0) -> torch.Tensor:
     """Gaussian targets (B, K, size, size) for keypoints in heatmap pixels; zero where weight is 0."""
-    grid = np.arange(size, dtype=np.float32)
-    gx = np.exp(-((grid[None, None, :] - keypoints[..., :1]) ** 2) / (2 * sigma**2))
-    gy = np.exp(-((grid[None, None, :] - keypoints[..., 1:]) ** 2) / (2 * sigma**2))
-    return (gy[..., :, None] * gx[..., None, :]) * (weight[..., None, None] > 0)
+    grid = torch.arange(size, dtype=keypoints.dtype, device=keypoints.device)
+    gx = torch.exp(-((grid - keypoints[..., :1]) ** 2) / (2 * sigma**2))
+    gy = torch.exp(-((grid - keypoints[..., 1:]) ** 2) / (2 * sigma**2))
+    return gy[..., :, None] * gx[..., None, :] * (weight[..., None, None] > 0)
 
 
 def decode(heatmaps: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -144,10 +144,12 @@ class KeypointDataset:
         return len(self.images)
 
 
-def _augment(images: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    gain = rng.uniform(0.75, 1.25, size=(len(images), 1, 1, 3))
-    bias = rng.uniform(-20, 20, size=(len(images), 1, 1, 1))
-    return np.clip(images * gain + bias, 0, 255)
+def _augment(images: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Brightness and colour jitter on uint8 images (B, S, S, 3) → float (B, 3, S, S) in [0, 1]."""
+    b = len(images)
+    gain = 0.75 + 0.5 * torch.rand(b, 1, 1, 3, generator=generator, device=images.device)
+    bias = (torch.rand(b, 1, 1, 1, generator=generator, device=images.device) - 0.5) * 40
+    return ((images.float() * gain + bias).clamp(0, 255) / 255.0).permute(0, 3, 1, 2)
 
 
 def train(
@@ -176,18 +178,21 @@ def train(
         schedule.load_state_dict(state["schedule"])
         step = state["step"]
     size = config.crop // STRIDE
+    dev = settings.device
     weights = np.where(data.visible, 1.0, 0.5).astype(np.float32)
-    inside = ((data.keypoints >= 0) & (data.keypoints < config.crop)).all(-1)
-    weights *= inside
+    weights *= ((data.keypoints >= 0) & (data.keypoints < config.crop)).all(-1)
+    # The whole set lives on the training device as uint8: augmentation and targets are made there too.
+    images_all = torch.as_tensor(data.images, device=dev)
+    keypoints_all = torch.as_tensor(data.keypoints / STRIDE - 0.5, device=dev)
+    weights_all = torch.as_tensor(weights, device=dev)
+    generator = torch.Generator(device=dev).manual_seed(settings.seed + step)
     model.train()
     while step < settings.steps:
-        idx = rng.choice(len(data), size=min(settings.batch, len(data)), replace=False)
-        images = torch.as_tensor(_augment(data.images[idx], rng), dtype=torch.float32, device=settings.device)
-        images = images.permute(0, 3, 1, 2) / 255.0
-        kp = data.keypoints[idx] / STRIDE - 0.5
-        target = torch.as_tensor(target_heatmaps(kp, weights[idx], size), device=settings.device)
-        w = torch.as_tensor(weights[idx], device=settings.device)[..., None, None]
-        loss = (((model(images) - target) ** 2) * w).mean() * 1000
+        idx = torch.as_tensor(rng.choice(len(data), size=min(settings.batch, len(data)), replace=False), device=dev)
+        images = _augment(images_all[idx], generator)
+        w = weights_all[idx]
+        target = target_heatmaps(keypoints_all[idx], w, size)
+        loss = (((model(images) - target) ** 2) * w[..., None, None]).mean() * 1000
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

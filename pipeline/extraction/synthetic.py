@@ -166,9 +166,10 @@ def _poses(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> n
     if n_chor:
         choreographer = Choreographer(robot)
         frames = []
-        for proposal in GrammarProposer().propose(max(1, n_chor // 40), seed=settings.seed):
+        # A pool of choreographed frames (≈100 per program, at most 150 programs: choreography is the slow part).
+        for proposal in GrammarProposer().propose(min(150, max(1, n_chor // 100)), seed=settings.seed):
             motion = choreographer(proposal, seed=int(rng.integers(1 << 30))).motion
-            frames.append(motion.states[rng.choice(motion.num_frames, size=min(60, motion.num_frames))])
+            frames.append(motion.states[rng.choice(motion.num_frames, size=min(100, motion.num_frames))])
         pool = np.concatenate(frames)
         states[:n_chor] = pool[rng.choice(len(pool), size=n_chor)]
     lo, hi = robot.joint_limits.T

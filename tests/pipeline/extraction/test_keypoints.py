@@ -43,7 +43,7 @@ def test_the_dataset_labels_every_landmark_with_visibility(go2, dataset_dir):
 
 def test_decode_finds_subpixel_peaks():
     kp = np.array([[[10.3, 20.7], [5.0, 5.0]]], dtype=np.float32)
-    heat = torch.as_tensor(target_heatmaps(kp, np.ones((1, 2)), 32))
+    heat = target_heatmaps(torch.as_tensor(kp), torch.ones(1, 2), 32)
     pixels, conf = decode(heat)
     np.testing.assert_allclose(pixels / 4 - 0.5, kp, atol=0.15)
     assert (conf > 0.9).all()

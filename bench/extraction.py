@@ -1,0 +1,148 @@
+"""Extraction accuracy on videos whose truth we know (printed; targets: mean reprojection < 5 px,
+MPJPE < 5°, root position < 3 cm):
+
+- clips rendered by the `sim` generator from prompts the keypoint data never used (seed 1000+);
+- the AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) rendered from the
+  canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
+
+    .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import pipeline  # noqa: F401
+from pipeline import rotations as rot
+from pipeline.extraction.extract import extract
+from pipeline.extraction.fitting import FitSettings
+from pipeline.extraction.keypoints import KeypointDetector
+from pipeline.generation.backend import SimGenerator
+from pipeline.generation.render import SceneRenderer
+from pipeline.generation.video_io import VideoMeta, write_mp4
+from pipeline.motion import Motion
+from pipeline.motion.formats import read_motions
+from pipeline.motion.formats.ai4animation import read_ai4animation
+from pipeline.motion.resample import resample
+from pipeline.prompts.grammar import GrammarProposer
+from pipeline.robot.model import load_robot
+
+MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
+
+
+def errors(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    return {
+        "mpjpe_deg": float(np.degrees(np.abs(estimate[:, 7:] - truth[:, 7:]).mean())),
+        "root_pos_cm": float(100 * np.linalg.norm(estimate[:, :3] - truth[:, :3], axis=1).mean()),
+        "root_rot_deg": float(np.degrees(rot.np_apply(rot.angle_between, estimate[:, 3:7], truth[:, 3:7]).mean())),
+    }
+
+
+def with_lead_in(robot, clip: Motion, seconds: float = 0.5) -> tuple[Motion, int]:
+    """Standing pose → the clip's first frame, then the clip (centred under the camera's target)."""
+    states = clip.states.copy()
+    states[:, :2] -= states[0, :2]
+    n = int(seconds * clip.fps)
+    stand = robot.default_state()
+    w = (1 - np.cos(np.linspace(0, np.pi, n))) / 2
+    lead = stand + w[:, None] * (states[0] - stand)
+    lead[:, 3:7] = rot.np_apply(rot.slerp, np.tile(stand[3:7], (n, 1)), np.tile(states[0, 3:7], (n, 1)), w)
+    return Motion(np.concatenate([lead, states]), clip.fps, name=clip.name), n
+
+
+def render_clip(robot, motion: Motion, out: Path) -> Path:
+    camera = robot.canonical_camera
+    with SceneRenderer(robot) as renderer:
+        count = write_mp4(renderer.frames(motion.states), out / "video.mp4", motion.fps)
+    VideoMeta(
+        fps=motion.fps,
+        width=camera.width,
+        height=camera.height,
+        num_frames=count,
+        camera=camera.to_dict(),
+        seed=0,
+        prompt={"text": motion.name},
+        generator="render",
+        robot=robot.description.name,
+    ).write(out / "video.json")
+    return out / "video.mp4"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--model", type=Path, required=True)
+    parser.add_argument("--clips", type=int, default=4)
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    gpu = torch.cuda.get_device_name() if torch.cuda.is_available() else "none"
+    print(
+        f"machine: {platform.node()} ({os.cpu_count()} CPUs, GPU {gpu}), device {args.device}, commit {commit}, "
+        f"model {args.model}"
+    )
+    robot = load_robot("go2")
+    detector = KeypointDetector(args.model, device=args.device)
+    settings = FitSettings(device=args.device)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        generator = SimGenerator(robot)
+        for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
+            out = Path(tmp) / f"gen{i}"
+            made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, out)
+            (truth,) = read_motions(made.truth)
+            t0 = time.perf_counter()
+            result = extract(robot, detector, made.video, made.meta, settings)
+            rows.append(
+                {
+                    "clip": f"sim: {proposal.text[:48]}",
+                    "frames": truth.num_frames,
+                    "seconds": time.perf_counter() - t0,
+                    "mean_px": result.fit.mean_px,
+                    "max_px": result.fit.max_px,
+                    **errors(result.fit.frame_states, truth.states),
+                }
+            )
+        for path in sorted(MOCAP.glob("*.txt")):
+            if path.name == "LICENSE.txt":
+                continue
+            clip = resample(read_ai4animation(path), 24.0)
+            motion, lead = with_lead_in(robot, clip)
+            out = Path(tmp) / path.stem
+            video = render_clip(robot, motion, out)
+            t0 = time.perf_counter()
+            result = extract(robot, detector, video, VideoMeta.read(out / "video.json"), settings)
+            rows.append(
+                {
+                    "clip": f"mocap: {path.stem}",
+                    "frames": motion.num_frames,
+                    "seconds": time.perf_counter() - t0,
+                    "mean_px": result.fit.mean_px,
+                    "max_px": result.fit.max_px,
+                    **errors(result.fit.frame_states[lead:], motion.states[lead:]),
+                }
+            )
+    keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "seconds"]
+    print(f"{'clip':52s} {'T':>4s} " + " ".join(f"{k:>12s}" for k in keys))
+    for r in rows:
+        print(f"{r['clip']:52s} {r['frames']:4d} " + " ".join(f"{r[k]:12.2f}" for k in keys))
+    overall = {k: float(np.mean([r[k] for r in rows])) for k in keys}
+    per240 = float(np.mean([r["seconds"] * 240 / r["frames"] for r in rows]))
+    print(f"{'overall (mean of clips)':52s} {'':4s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
+    print(f"seconds per 240-frame clip (detect + fit): {per240:.1f}")
+    if args.json:
+        args.json.write_text(json.dumps({"rows": rows, "overall": overall, "seconds_per_240": per240}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
