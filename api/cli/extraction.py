@@ -10,7 +10,14 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from pipeline.extraction.extract import extract as run_extraction
-from pipeline.extraction.keypoints import KeypointDataset, KeypointDetector, ModelConfig, TrainSettings, train
+from pipeline.extraction.keypoints import (
+    DEFAULT_CHECKPOINT,
+    KeypointDataset,
+    KeypointDetector,
+    ModelConfig,
+    TrainSettings,
+    train,
+)
 from pipeline.extraction.synthetic import SynthSettings, make_dataset
 from pipeline.generation.video_io import VideoError, VideoMeta
 from pipeline.motion.formats.native import write_native
@@ -83,7 +90,9 @@ def extract(
     video: Annotated[Path, typer.Argument(help="An mp4 from a generator")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Motion file to write (.npz)")] = Path("motion.npz"),
     camera: Annotated[Path | None, typer.Option(help="Video metadata JSON (default: VIDEO with .json)")] = None,
-    model: Annotated[Path, typer.Option(help="Keypoint model checkpoint")] = Path("runs/keypoint_model/keypoints.pt"),
+    model: Annotated[
+        Path, typer.Option(help="Keypoint model checkpoint (default: the built-in one)")
+    ] = DEFAULT_CHECKPOINT,
 ) -> None:
     """Recover the 3D trajectory of a video and print its reprojection error summary."""
     robot = load_robot("go2")

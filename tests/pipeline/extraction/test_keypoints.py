@@ -79,3 +79,25 @@ def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp
     first = np.random.default_rng(0).uniform([300, 150], [500, 350], size=(20, 2))
     kp, conf = detector.track(frames, first)
     assert kp.shape == (5, 20, 2) and conf.shape == (5, 20) and np.isfinite(kp).all()
+
+
+def test_the_built_in_model_finds_the_landmarks_of_a_render(go2):
+    from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
+    from pipeline.generation.choreography import Choreographer
+    from pipeline.generation.render import SceneRenderer
+    from pipeline.prompts.proposal import parse_prompt
+    from pipeline.robot.kinematics import ForwardKinematics
+
+    detector = KeypointDetector(DEFAULT_CHECKPOINT)
+    assert detector.landmarks == list(go2.description.landmark_names)
+    motion = Choreographer(go2)(parse_prompt("wave your left paw"), seed=5).motion
+    states = motion.states[:: max(1, motion.num_frames // 12)]
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
+    with SceneRenderer(go2) as renderer:
+        frames = np.stack([renderer.render(s) for s in states])
+    found, confidence = detector.track(frames, truth[0])
+    error = np.linalg.norm(found - truth, axis=-1)
+    confident = confidence > 0.5
+    assert confident.mean() > 0.8
+    assert np.median(error[confident]) < 3.0, f"median error {np.median(error[confident]):.1f} px"
