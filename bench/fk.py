@@ -16,16 +16,7 @@ import torch
 import pipeline  # noqa: F401
 from pipeline.robot.kinematics import ForwardKinematics, mujoco_body_poses
 from pipeline.robot.model import load_robot
-
-
-def random_states(robot, count: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    states = np.zeros((count, 19))
-    states[:, :3] = rng.normal(scale=0.5, size=(count, 3))
-    q = rng.normal(size=(count, 4))
-    states[:, 3:7] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    states[:, 7:] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1], size=(count, 12))
-    return states
+from pipeline.robot.sampling import random_states
 
 
 def main() -> None:

@@ -9,9 +9,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco's re
 
 import uuid
 
-import numpy as np
 import pytest
 from sqlalchemy import create_engine, text
+
+from pipeline.robot.sampling import random_states  # noqa: F401 - re-exported for the tests
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("UNIMO_SHARED", REPO.parent / "shared"))
@@ -41,17 +42,6 @@ def mocap_files() -> list[Path]:
     if not files:
         pytest.fail(f"shared mocap clips missing in {MOCAP_DIR} (set UNIMO_SHARED)")
     return files
-
-
-def random_states(robot, count: int, seed: int = 0) -> np.ndarray:
-    """Random 19-D states: any root pose, joints uniform inside their limits."""
-    rng = np.random.default_rng(seed)
-    states = np.zeros((count, 19))
-    states[:, :3] = rng.normal(scale=0.5, size=(count, 3))
-    quat = rng.normal(size=(count, 4))
-    states[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    states[:, 7:] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1], size=(count, 12))
-    return states
 
 
 PG_ADMIN_URL = os.environ.get("UNIMO_TEST_PG", "postgresql+psycopg://postgres@127.0.0.1:5432/test")

@@ -15,12 +15,26 @@ from pathlib import Path
 import httpx
 import typer
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from services import apikeys
 from services.container import Services, build_services
 from services.settings import Settings
 
 err = Console(stderr=True)
+
+
+def progress_bar() -> Progress:
+    """The CLI's progress bar (on stderr, gone when done); a `note` field shows e.g. the loss."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[note]}"),
+        console=err,
+        transient=True,
+    )
 
 
 def load_services() -> Services:

@@ -7,8 +7,8 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from api.cli.common import err, progress_bar
 from pipeline.extraction.extract import extract as run_extraction
 from pipeline.extraction.keypoints import (
     DEFAULT_CHECKPOINT,
@@ -25,19 +25,6 @@ from pipeline.robot.model import load_robot
 
 keypoints_app = typer.Typer(help="The keypoint model: training data and training.", no_args_is_help=True)
 console = Console()
-err = Console(stderr=True)
-
-
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        TextColumn("{task.fields[note]}"),
-        console=err,
-        transient=True,
-    )
 
 
 @keypoints_app.command("make-data")
@@ -49,7 +36,7 @@ def make_data(
 ) -> None:
     """Render randomised poses, views, lights and colours with their 2D landmarks and visibility."""
     robot = load_robot("go2")
-    with _progress() as progress:
+    with progress_bar() as progress:
         task = progress.add_task("rendering", total=count, note="")
         make_dataset(
             robot,
@@ -73,7 +60,7 @@ def train_command(
 ) -> None:
     """Train the heatmap keypoint model; checkpoints record the landmark set and crop size."""
     dataset = KeypointDataset(data)
-    with _progress() as progress:
+    with progress_bar() as progress:
         task = progress.add_task("training", total=steps, note="")
         final = train(
             dataset,

@@ -8,9 +8,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from api.cli.common import err, progress_bar
 from pipeline.generation.backend import SimGenerator, canonical_reference
 from pipeline.generation.choreography import ChoreographyError
 from pipeline.generation.finetune_set import export_finetune_set
@@ -22,18 +22,6 @@ from services.settings import Settings
 
 prompts_app = typer.Typer(help="Motion prompts.", no_args_is_help=True)
 console = Console()
-err = Console(stderr=True)
-
-
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=err,
-        transient=True,
-    )
 
 
 @prompts_app.command("propose")
@@ -82,8 +70,8 @@ def generate(
         err.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(1) from exc
     generator = SimGenerator(robot)
-    with _progress() as progress:
-        task = progress.add_task("rendering", total=None)
+    with progress_bar() as progress:
+        task = progress.add_task("rendering", total=None, note="")
         result = generator.generate(
             proposal,
             canonical_reference(robot),
@@ -107,8 +95,8 @@ def generate_finetune_set(
     """Write the video–prompt fine-tuning set (mp4 files + metadata.csv with video,prompt)."""
     robot = load_robot("go2")
     proposals = GrammarProposer().propose(motions, seed)
-    with _progress() as progress:
-        task = progress.add_task("rendering views", total=motions * views)
+    with progress_bar() as progress:
+        task = progress.add_task("rendering views", total=motions * views, note="")
         csv_path = export_finetune_set(
             robot, proposals, views, out, seed, progress=lambda done, total: progress.update(task, completed=done)
         )
