@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco's renderer
-
 import uuid
+from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, text
 
+# Importing pipeline first picks the offscreen GL backend (EGL, else OSMesa) before mujoco loads.
 from pipeline.robot.sampling import random_states  # noqa: F401 - re-exported for the tests
 
 REPO = Path(__file__).resolve().parents[1]
