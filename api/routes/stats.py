@@ -14,19 +14,7 @@ router = APIRouter(prefix="/stats", tags=["stats"], dependencies=[ReadAccess])
 @router.get("", response_model=StatsOut)
 def get_stats(session: SessionDep, batch_id: IdQuery = None) -> StatsOut:
     s = queries.stats(session, batch_id)
-    funnel = [
-        GateOut(
-            stage=g.stage,
-            entered=g.entered,
-            passed=g.passed,
-            rejected=g.rejected,
-            failed=g.failed,
-            in_progress=g.in_progress,
-            cancelled=g.cancelled,
-            pass_rate=g.pass_rate,
-        )
-        for g in s.funnel
-    ]
+    funnel = [GateOut.model_validate(g, from_attributes=True) for g in s.funnel]  # pass_rate is a property
     return StatsOut(
         batch_id=batch_id,
         total=s.total,
