@@ -27,9 +27,7 @@ from pipeline import rotations as rot
 from pipeline.extraction.extract import extract
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
-from pipeline.generation.backend import SimGenerator
-from pipeline.generation.render import SceneRenderer
-from pipeline.generation.video_io import VideoMeta, write_mp4
+from pipeline.generation.backend import SimGenerator, film
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
 from pipeline.motion.formats.ai4animation import read_ai4animation
@@ -58,24 +56,6 @@ def with_lead_in(robot, clip: Motion, seconds: float = 0.5) -> tuple[Motion, int
     lead = stand + w[:, None] * (states[0] - stand)
     lead[:, 3:7] = rot.np_apply(rot.slerp, np.tile(stand[3:7], (n, 1)), np.tile(states[0, 3:7], (n, 1)), w)
     return Motion(np.concatenate([lead, states]), clip.fps, name=clip.name), n
-
-
-def render_clip(robot, motion: Motion, out: Path) -> Path:
-    camera = robot.canonical_camera
-    with SceneRenderer(robot) as renderer:
-        count = write_mp4(renderer.frames(motion.states), out / "video.mp4", motion.fps)
-    VideoMeta(
-        fps=motion.fps,
-        width=camera.width,
-        height=camera.height,
-        num_frames=count,
-        camera=camera.to_dict(),
-        seed=0,
-        prompt={"text": motion.name},
-        generator="render",
-        robot=robot.description.name,
-    ).write(out / "video.json")
-    return out / "video.mp4"
 
 
 def main() -> None:
@@ -119,9 +99,9 @@ def main() -> None:
             clip = resample(read_ai4animation(path), 24.0)
             motion, lead = with_lead_in(robot, clip)
             out = Path(tmp) / path.stem
-            video = render_clip(robot, motion, out)
+            made = film(robot, motion, robot.canonical_camera, out)
             t0 = time.perf_counter()
-            result = extract(robot, detector, video, VideoMeta.read(out / "video.json"), settings)
+            result = extract(robot, detector, made.video, made.meta, settings)
             rows.append(
                 {
                     "clip": f"mocap: {path.stem}",

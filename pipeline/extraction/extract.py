@@ -9,7 +9,7 @@ import torch
 
 from pipeline.extraction.fitting import FitResult, FitSettings, KinematicFitter
 from pipeline.extraction.keypoints import KeypointDetector
-from pipeline.generation.video_io import VideoError, VideoMeta, read_video
+from pipeline.generation.video_io import VideoMeta, read_clip
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
 
@@ -24,13 +24,8 @@ class Extraction:
 def extract(
     robot: Robot, detector: KeypointDetector, video: Path, meta: VideoMeta, settings: FitSettings | None = None
 ) -> Extraction:
-    frames, fps = read_video(video)
-    if (frames.shape[2], frames.shape[1]) != (meta.width, meta.height):
-        raise VideoError(
-            f"{video}: frames are {frames.shape[2]}×{frames.shape[1]}, metadata says {meta.width}×{meta.height}"
-        )
-    if abs(fps - meta.fps) > 1e-3:
-        raise VideoError(f"{video}: {fps:g} fps, metadata says {meta.fps:g}")
+    frames = read_clip(video, meta)
+    fps = meta.fps
     if detector.landmarks != list(robot.description.landmark_names):
         raise ValueError("the keypoint model was trained for another landmark set")
     camera = meta.camera_model()

@@ -5,6 +5,8 @@
 | semantic  | mean cosine(re-render, source) over every 4th frame ≥ 0.85    | CLIP  |
 | geometric | per-clip mean reprojection < 20 px and max-frame < 100 px     |       |
 | tracking  | the policy completes a full-length episode, no termination    |       |
+
+The semantic threshold is per embedder: unset, the embedder's calibrated one is used (0.85 for CLIP).
 """
 
 from __future__ import annotations
@@ -18,13 +20,13 @@ from pydantic import ConfigDict
 class GateThresholds:
     __pydantic_config__ = ConfigDict(extra="forbid")  # unknown threshold names are errors at the boundary
 
-    semantic_min_similarity: float = 0.85
+    semantic_min_similarity: float | None = None  # None: the embedder's calibrated threshold
     semantic_frame_stride: int = 4
     reprojection_mean_max_px: float = 20.0
     reprojection_frame_max_px: float = 100.0
 
     def __post_init__(self) -> None:
-        if not -1.0 <= self.semantic_min_similarity <= 1.0:
+        if self.semantic_min_similarity is not None and not -1.0 <= self.semantic_min_similarity <= 1.0:
             raise ValueError("semantic_min_similarity must be a cosine similarity in [-1, 1]")
         if self.semantic_frame_stride < 1:
             raise ValueError("semantic_frame_stride must be ≥ 1")

@@ -17,6 +17,7 @@ import numpy as np
 from pipeline.generation.choreography import Choreographer
 from pipeline.generation.render import SceneRenderer
 from pipeline.generation.video_io import VideoMeta, write_mp4
+from pipeline.motion import Motion
 from pipeline.motion.formats.native import write_native
 from pipeline.motion.resample import resample
 from pipeline.prompts.proposal import Proposal
@@ -75,30 +76,58 @@ class SimGenerator:
         out_dir.mkdir(parents=True, exist_ok=True)
         choreography = self.choreographer(proposal, seed=seed)
         shown = resample(choreography.motion, self.fps)
-        with SceneRenderer(self.robot, camera) as renderer:
-
-            def frames():
-                for i, state in enumerate(shown.states):
-                    if progress is not None:
-                        progress(i + 1, shown.num_frames)
-                    yield renderer.render(state)
-
-            count = write_mp4(frames(), out_dir / "video.mp4", self.fps)
-        truth = out_dir / "truth.npz"
-        write_native(shown.with_meta(seed=seed), truth, self.robot.description.joints)
         if reference is None:
             reference = canonical_reference(self.robot, camera)
         cv2.imwrite(str(out_dir / "reference.png"), reference[:, :, ::-1])
-        meta = VideoMeta(
-            fps=self.fps,
-            width=camera.width,
-            height=camera.height,
-            num_frames=count,
-            camera=camera.to_dict(),
-            seed=seed,
+        return film(
+            self.robot,
+            shown.with_meta(seed=seed),
+            camera,
+            out_dir,
             prompt=prompt_record(proposal),
+            seed=seed,
             generator=self.name,
-            robot=self.robot.description.name,
             extra={"duration_s": shown.duration, "amplitude_scales": choreography.motion.meta["amplitude_scales"]},
+            progress=progress,
         )
-        return GeneratedVideo(out_dir / "video.mp4", meta, meta.write(out_dir / "video.json"), truth)
+
+
+def film(
+    robot: Robot,
+    motion: Motion,
+    camera: Camera,
+    out_dir: Path,
+    prompt: dict[str, object] | None = None,
+    seed: int = 0,
+    generator: str = "render",
+    extra: dict[str, object] | None = None,
+    progress=None,
+) -> GeneratedVideo:
+    """Render a motion (one frame per state, at its own rate) into ``video.mp4`` + ``video.json`` and
+    keep it as ``truth.npz``: a clip whose truth is known."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with SceneRenderer(robot, camera) as renderer:
+
+        def frames():
+            for i, state in enumerate(motion.states):
+                if progress is not None:
+                    progress(i + 1, motion.num_frames)
+                yield renderer.render(state)
+
+        count = write_mp4(frames(), out_dir / "video.mp4", motion.fps)
+    truth = out_dir / "truth.npz"
+    write_native(motion, truth, robot.description.joints)
+    meta = VideoMeta(
+        fps=motion.fps,
+        width=camera.width,
+        height=camera.height,
+        num_frames=count,
+        camera=camera.to_dict(),
+        seed=seed,
+        prompt=prompt or {"text": motion.name},
+        generator=generator,
+        robot=robot.description.name,
+        extra=extra or {},
+    )
+    return GeneratedVideo(out_dir / "video.mp4", meta, meta.write(out_dir / "video.json"), truth)

@@ -108,3 +108,18 @@ def read_video(path: str | Path) -> tuple[np.ndarray, float]:
     if not frames:
         raise VideoError(f"{path}: the video has no frames")
     return np.stack(frames), float(info["fps"])
+
+
+def read_clip(video: str | Path, meta: VideoMeta) -> np.ndarray:
+    """A clip's frames, checked against its metadata: resolution, fps and frame count (a truncated
+    file or dropped frames are errors, not shorter clips)."""
+    frames, fps = read_video(video)
+    if (frames.shape[2], frames.shape[1]) != (meta.width, meta.height):
+        raise VideoError(
+            f"{video}: frames are {frames.shape[2]}×{frames.shape[1]}, metadata says {meta.width}×{meta.height}"
+        )
+    if abs(fps - meta.fps) > 1e-3:
+        raise VideoError(f"{video}: {fps:g} fps, metadata says {meta.fps:g}")
+    if len(frames) != meta.num_frames:
+        raise VideoError(f"{video}: {len(frames)} frames, metadata says {meta.num_frames} (truncated or dropped)")
+    return frames

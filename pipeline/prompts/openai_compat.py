@@ -7,14 +7,13 @@ its action text mentions) are kept so that the embedded generator can still chor
 
 from __future__ import annotations
 
-import json
 import re
-import time
 from dataclasses import dataclass
 
 import httpx
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field
 
+from pipeline.chat import ChatClient, ChatError
 from pipeline.prompts.proposal import (
     GENERATION_TEMPLATE,
     ROBOT_PHRASE,
@@ -59,10 +58,6 @@ class _Reply(BaseModel):
     prompts: list[_Item]
 
 
-class _Retryable(Exception):
-    pass
-
-
 @dataclass
 class OpenAICompatProposer:
     base_url: str  # e.g. http://localhost:8000/v1
@@ -93,45 +88,17 @@ class OpenAICompatProposer:
         return out[:n]
 
     def _ask(self, count: int, seed: int) -> list[_Item]:
-        body = {
-            "model": self.model,
-            "messages": [
-                {"role": "system", "content": SYSTEM_PROMPT},
-                {"role": "user", "content": f"Propose {count} distinct prompts."},
-            ],
-            "temperature": self.temperature,
-            "seed": seed,
-            "response_format": {"type": "json_object"},
-        }
-        headers = {"Authorization": f"Bearer {self.api_key}"} if self.api_key else {}
-        last: str = ""
-        for attempt in range(self.retries + 1):
-            if attempt:
-                time.sleep(self.backoff_s * 2 ** (attempt - 1))
-            try:
-                with httpx.Client(
-                    base_url=self.base_url.rstrip("/"), timeout=self.timeout_s, transport=self.transport
-                ) as client:
-                    response = client.post("/chat/completions", json=body, headers=headers)
-                return _parse(response)
-            except (httpx.TimeoutException, httpx.TransportError) as exc:
-                last = f"{type(exc).__name__}: {exc}"
-            except _Retryable as exc:
-                last = str(exc)
-        raise ProposalError(f"prompt endpoint {self.base_url} failed after {self.retries + 1} tries: {last}")
-
-
-def _parse(response: httpx.Response) -> list[_Item]:
-    if response.status_code == 429 or response.status_code >= 500:
-        raise _Retryable(f"HTTP {response.status_code}")
-    if response.status_code >= 400:
-        raise ProposalError(f"prompt endpoint refused the request: HTTP {response.status_code} {response.text[:200]}")
-    try:
-        content = response.json()["choices"][0]["message"]["content"]
-        content = re.sub(r"^```(?:json)?\s*|\s*```$", "", content.strip())
-        return _Reply.model_validate(json.loads(content)).prompts
-    except (KeyError, IndexError, TypeError, ValueError, ValidationError) as exc:
-        raise _Retryable(f"malformed reply: {str(exc)[:200]}") from exc
+        client = ChatClient(
+            self.base_url, self.model, self.api_key, self.timeout_s, self.retries, self.backoff_s, self.transport
+        )
+        messages = [
+            {"role": "system", "content": SYSTEM_PROMPT},
+            {"role": "user", "content": f"Propose {count} distinct prompts."},
+        ]
+        try:
+            return client.ask_json(messages, lambda data: _Reply.model_validate(data).prompts, self.temperature, seed)
+        except ChatError as exc:
+            raise ProposalError(str(exc)) from exc
 
 
 def _to_proposal(item: _Item) -> Proposal:

@@ -1,0 +1,110 @@
+"""Geometric gate: does the fitted robot land on the detected landmarks, and is the trajectory sane?
+
+Passes when the per-clip mean reprojection error is below the limit and no frame exceeds the
+per-frame limit. A frame the extraction could not see (error unknown, inf) fails the clip; so does a
+trajectory that is not finite or that explodes (flies off, spins or whips faster than a robot can).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.gates.decision import GateDecision
+from pipeline.motion.velocity import angular_velocity
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    max_root_height_m: float = 1.5
+    min_root_height_m: float = -0.05
+    max_root_speed: float = 6.0  # m/s
+    max_root_rate: float = 30.0  # rad/s
+    max_joint_speed: float = 40.0  # rad/s
+
+
+def trajectory_check(states: np.ndarray, fps: float, limits: Plausibility = Plausibility()) -> GateDecision:
+    """``states`` (T, 19) at ``fps``: finite, unit root quaternions, within a robot's reach and speed."""
+    states = np.asarray(states, dtype=np.float64)
+    if states.ndim != 2 or states.shape[1] != 19 or len(states) == 0:
+        return GateDecision(False, {}, f"trajectory must be (T, 19) states, got {states.shape}")
+    if not np.isfinite(states).all():
+        bad = int(np.argmax(~np.isfinite(states).all(axis=1)))
+        return GateDecision(False, {}, f"trajectory is not finite (NaN or inf from frame {bad})")
+    norms = np.linalg.norm(states[:, 3:7], axis=1)
+    if np.abs(norms - 1).max() > 1e-3:
+        return GateDecision(False, {}, f"root quaternion of frame {int(np.argmax(np.abs(norms - 1)))} is not unit")
+    height = states[:, 2]
+    root_speed = np.linalg.norm(np.diff(states[:, :3], axis=0), axis=1) * fps
+    joint_speed = np.abs(np.diff(states[:, 7:], axis=0)).max(axis=1, initial=0.0) * fps
+    rate = np.linalg.norm(angular_velocity(states[:, 3:7], fps), axis=1)
+    scores = {
+        "max_root_height_m": float(height.max()),
+        "min_root_height_m": float(height.min()),
+        "max_root_speed": float(root_speed.max(initial=0.0)),
+        "max_root_rate": float(rate.max(initial=0.0)),
+        "max_joint_speed": float(joint_speed.max(initial=0.0)),
+    }
+    problems = []
+    if height.max() > limits.max_root_height_m or height.min() < limits.min_root_height_m:
+        problems.append(f"root height leaves [{limits.min_root_height_m}, {limits.max_root_height_m}] m")
+    if scores["max_root_speed"] > limits.max_root_speed:
+        problems.append(f"root moves at {scores['max_root_speed']:.1f} m/s")
+    if scores["max_root_rate"] > limits.max_root_rate:
+        problems.append(f"root turns at {scores['max_root_rate']:.0f} rad/s")
+    if scores["max_joint_speed"] > limits.max_joint_speed:
+        problems.append(f"a joint moves at {scores['max_joint_speed']:.0f} rad/s")
+    if problems:
+        return GateDecision(False, scores, "trajectory explodes: " + ", ".join(problems))
+    return GateDecision(True, scores)
+
+
+def geometric_gate(
+    reprojection_px: np.ndarray,
+    states: np.ndarray,
+    fps: float,
+    mean_limit_px: float = 20.0,
+    frame_limit_px: float = 100.0,
+    limits: Plausibility = Plausibility(),
+) -> GateDecision:
+    """``reprojection_px``: per video frame, the fit's confidence-weighted error (inf where unseen);
+    ``states``: the fitted trajectory at ``fps``."""
+    err = np.asarray(reprojection_px, dtype=np.float64)
+    unseen = ~np.isfinite(err)
+    seen = err[~unseen]
+    scores = {
+        "reprojection_mean_px": float(seen.mean()) if seen.size else float("inf"),
+        "reprojection_max_px": float(seen.max()) if seen.size else float("inf"),
+        "unseen_frames": float(unseen.sum()),
+    }
+    checks = [trajectory_check(states, fps, limits)]
+    if unseen.any():
+        checks.append(
+            GateDecision(False, scores, f"robot not found in {unseen.sum()} frames (first at {int(np.argmax(unseen))})")
+        )
+    elif scores["reprojection_mean_px"] >= mean_limit_px:
+        checks.append(
+            GateDecision(
+                False, scores, f"mean reprojection error {scores['reprojection_mean_px']:.1f} px ≥ {mean_limit_px:g} px"
+            )
+        )
+    elif scores["reprojection_max_px"] >= frame_limit_px:
+        worst = int(np.argmax(err))
+        checks.append(
+            GateDecision(
+                False,
+                scores,
+                f"frame {worst} reprojection error {scores['reprojection_max_px']:.1f} px ≥ {frame_limit_px:g} px",
+            )
+        )
+    else:
+        checks.append(
+            GateDecision(
+                True,
+                scores,
+                f"reprojection mean {scores['reprojection_mean_px']:.1f} px, "
+                f"max {scores['reprojection_max_px']:.1f} px",
+            )
+        )
+    return GateDecision.combine(checks)
