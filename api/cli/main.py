@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from api.cli import control, extraction, generate, motion, robot, serve
+from api.cli import control, extraction, generate, motion, robot, serve, track
 from services.logs import configure_logging
 
 app = typer.Typer(
@@ -37,6 +37,7 @@ app.command()(control.submit)
 app.command()(control.status)
 app.command()(control.cancel)
 app.command()(serve.serve)
+app.command()(track.track)
 
 
 if __name__ == "__main__":  # pragma: no cover

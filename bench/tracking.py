@@ -1,0 +1,146 @@
+"""Tracking figures: env steps per second next to raw mujoco_warp stepping, and training to success.
+
+    .venv/bin/python bench/tracking.py throughput [--envs 4096] [--device cuda]
+    .venv/bin/python bench/tracking.py train [--envs-per-motion 1024] [--minutes 8] [--json out.json]
+
+`throughput` steps the same PD model and world count (a) raw, mujoco_warp's step × decimation with the
+CUDA graph, and (b) through TrackingEnv (observations, rewards, terminations, resets), with random
+actions; env steps are policy steps × envs. `train` packs the AI4Animation mocap clips
+(../shared/data/ai4animation_go2, evaluation only) and choreographed clips on one device and trains
+one policy each until steady success, the iteration cap or the time budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+import pipeline  # noqa: F401
+from pipeline.generation.choreography import Choreographer
+from pipeline.motion.formats.ai4animation import read_ai4animation
+from pipeline.prompts.proposal import parse_prompt
+from pipeline.robot.model import load_robot
+from pipeline.tracking.config import EnvConfig, TrainConfig
+from pipeline.tracking.env import TrackingEnv
+from pipeline.tracking.trainer import TrackingTrainer
+
+MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
+CHOREOGRAPHED = ["sit down, then wave your left paw", "turn around", "dance", "bow"]
+
+
+def header(device: str) -> str:
+    from importlib.metadata import version
+
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    card = torch.cuda.get_device_name() if device == "cuda" else platform.processor() or "cpu"
+    versions = ", ".join(f"{p} {version(p)}" for p in ("torch", "warp-lang", "mujoco", "mujoco-warp", "rsl-rl-lib"))
+    return f"card {card}; {versions}; commit {commit}"
+
+
+def sync(device: str) -> None:
+    if device == "cuda":
+        torch.cuda.synchronize()
+
+
+def throughput(args) -> dict:
+    robot = load_robot("go2")
+    motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
+    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
+    sim = env.sim
+    targets = env.default_joint_pos.expand(args.envs, -1).contiguous()
+    for _ in range(10):
+        sim.step(targets)
+    sync(args.device)
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        sim.step(targets)
+    sync(args.device)
+    raw = args.steps * args.envs / (time.perf_counter() - t0)
+    actions = torch.zeros(args.envs, env.num_actions, device=env.device)
+    for _ in range(10):
+        env.step(actions.normal_(0, 0.5))
+    sync(args.device)
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        env.step(actions.normal_(0, 0.5))
+    sync(args.device)
+    full = args.steps * args.envs / (time.perf_counter() - t0)
+    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "env_steps_per_s": full, "share_of_raw": full / raw}
+    print(
+        f"{args.envs} envs: raw mujoco_warp {raw:,.0f} env-steps/s (× {env.cfg.decimation} physics steps each); "
+        f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of raw"
+    )
+    return out
+
+
+def train(args) -> dict:
+    robot = load_robot("go2")
+    mocap = [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"]
+    motions = [replace(read_ai4animation(p), name=f"mocap:{p.stem}") for p in mocap]
+    choreographer = Choreographer(robot)
+    for text in CHOREOGRAPHED:
+        c = choreographer(parse_prompt(text), seed=0).motion
+        motions.append(replace(c, name=f"sim:{text}"))
+    motions = motions[: args.motions]
+    trainer = TrackingTrainer(
+        robot,
+        motions,
+        EnvConfig(num_envs=args.envs_per_motion * len(motions)),
+        TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=60 * args.minutes),
+        device=args.device,
+        log_dir=args.log_dir,
+    )
+    start = time.perf_counter()
+
+    def report(it, total, results):
+        if it % 25 == 0:
+            line = " ".join(f"{r.mean_reward[-1]:.3f}{'*' if r.success else ''}" for r in results)
+            print(f"it {it} {time.perf_counter() - start:6.0f} s  reward/step {line}", flush=True)
+
+    results = trainer.train(report)
+    rows = []
+    for r in results:
+        rows.append({"motion": r.name, "success": r.success, "iterations": r.iterations, "gpu_minutes": r.seconds / 60,
+                     **r.evaluation.metrics()})  # fmt: skip
+    print(f"{'motion':44s} {'ok':>3s} {'iters':>6s} {'MPJPE°':>7s} {'MBPEmm':>7s} {'MRPEcm':>7s} {'MROE°':>6s}")
+    for row in rows:
+        print(
+            f"{row['motion'][:44]:44s} {'yes' if row['success'] else 'no':>3s} {row['iterations']:6d} "
+            f"{row['mpjpe_deg']:7.2f} {row['mbpe_mm']:7.1f} {row['mrpe_cm']:7.2f} {row['mroe_deg']:6.2f}"
+        )
+    print(
+        f"{len(motions)} motions × {args.envs_per_motion} envs on one device, "
+        f"{(time.perf_counter() - start) / 60:.1f} min"
+    )
+    return {"rows": rows}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("what", choices=["throughput", "train"])
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--envs", type=int, default=4096)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--envs-per-motion", type=int, default=1024)
+    parser.add_argument("--motions", type=int, default=8)
+    parser.add_argument("--iterations", type=int, default=3000)
+    parser.add_argument("--eval-interval", type=int, default=50)
+    parser.add_argument("--minutes", type=float, default=8.0)
+    parser.add_argument("--log-dir", type=Path)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    print(header(args.device), flush=True)
+    result = throughput(args) if args.what == "throughput" else train(args)
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

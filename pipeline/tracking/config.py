@@ -1,0 +1,161 @@
+"""Tracking settings: the environment (BeyondMimic's terms with the paper's weights) and PPO.
+
+Reward weights are the paper's; the standard deviations of the exponential kernels are BeyondMimic's
+(the two terms the paper adds, anchor upward velocity and pitch rate, use our own).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+from pydantic import ConfigDict
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    anchor_pos: float = 0.5
+    anchor_ori: float = 0.8
+    body_pos: float = 3.0
+    body_ori: float = 1.5
+    body_lin_vel: float = 0.1
+    body_ang_vel: float = 0.3
+    anchor_up_vel: float = 1.5
+    anchor_pitch_rate: float = 1.8
+    action_rate: float = -0.01
+    joint_limit: float = -10.0
+    self_collision: float = -10.0
+
+
+@dataclass(frozen=True)
+class RewardStds:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    anchor_pos: float = 0.3  # m
+    anchor_ori: float = 0.4  # rad
+    body_pos: float = 0.3  # m
+    body_ori: float = 0.4  # rad
+    body_lin_vel: float = 1.0  # m/s
+    body_ang_vel: float = 3.14  # rad/s
+    anchor_up_vel: float = 0.5  # m/s
+    anchor_pitch_rate: float = 1.0  # rad/s
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    num_envs: int = 4096
+    sim_dt: float = 0.005
+    decimation: int = 4  # 50 Hz policy
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    stds: RewardStds = field(default_factory=RewardStds)
+    # Terminations (BeyondMimic).
+    anchor_height_limit: float = 0.25  # m
+    gravity_limit: float = 0.8  # projected gravity z difference
+    end_effector_height_limit: float = 0.25  # m, feet and calves
+    # Observation noise (uniform half-widths), actor only.
+    noise: bool = True
+    noise_anchor_pos: float = 0.25
+    noise_anchor_ori: float = 0.05
+    noise_lin_vel: float = 0.5
+    noise_ang_vel: float = 0.2
+    noise_joint_pos: float = 0.01
+    noise_joint_vel: float = 0.5
+    # Reset randomisation about the reference state, pushes, physical randomisation.
+    reset_pos: float = 0.05  # m, xy; z a fifth of it
+    reset_rot: float = 0.1  # rad roll/pitch; yaw twice it
+    reset_joint: float = 0.1  # rad
+    reset_lin_vel: float = 0.2  # m/s
+    reset_ang_vel: float = 0.2  # rad/s
+    push_interval_s: tuple[float, float] = (1.0, 3.0)
+    push_velocity: float = 0.5  # m/s added to the base, xy
+    friction_range: tuple[float, float] = (0.3, 1.6)
+    base_mass_scale: tuple[float, float] = (0.9, 1.2)
+    # Adaptive start sampling (BeyondMimic): start times where episodes fail are drawn more often.
+    sampling_bin_s: float = 1.0
+    sampling_uniform_share: float = 0.1
+    sampling_decay: float = 0.001  # EMA rate of the per-bin failure estimate
+    soft_joint_limit: float = 0.9  # share of the joint range beyond which the limit penalty starts
+    randomise: bool = True  # reset noise, pushes, friction, mass; off for evaluation
+
+    def evaluation(self, num_envs: int) -> EnvConfig:
+        """Full-length episodes from frame 0: no noise, pushes or randomisation."""
+        return replace(self, num_envs=num_envs, noise=False, randomise=False)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """The paper's PPO settings (rsl-rl-lib)."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    hidden_dims: tuple[int, ...] = (512, 256, 128)
+    init_std: float = 1.0
+    clip_param: float = 0.2
+    entropy_coef: float = 0.005
+    value_loss_coef: float = 1.0
+    gamma: float = 0.99
+    lam: float = 0.95
+    learning_rate: float = 1e-3
+    desired_kl: float = 0.01
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    num_steps_per_env: int = 24
+    max_grad_norm: float = 1.0
+
+    def runner_cfg(self) -> dict:
+        """rsl-rl-lib's runner configuration."""
+        model = {
+            "class_name": "rsl_rl.models:MLPModel",
+            "hidden_dims": list(self.hidden_dims),
+            "activation": "elu",
+            "obs_normalization": True,
+        }
+        return {
+            "num_steps_per_env": self.num_steps_per_env,
+            "save_interval": 10**9,  # we save ourselves
+            "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+            "actor": {
+                **model,
+                "distribution_cfg": {
+                    "class_name": "rsl_rl.modules.distribution:GaussianDistribution",
+                    "init_std": self.init_std,
+                    "std_type": "scalar",
+                },
+            },
+            "critic": dict(model),
+            "algorithm": {
+                "class_name": "rsl_rl.algorithms:PPO",
+                "num_learning_epochs": self.num_learning_epochs,
+                "num_mini_batches": self.num_mini_batches,
+                "clip_param": self.clip_param,
+                "gamma": self.gamma,
+                "lam": self.lam,
+                "value_loss_coef": self.value_loss_coef,
+                "entropy_coef": self.entropy_coef,
+                "learning_rate": self.learning_rate,
+                "max_grad_norm": self.max_grad_norm,
+                "use_clipped_value_loss": True,
+                "schedule": "adaptive",
+                "desired_kl": self.desired_kl,
+            },
+            "logger": "tensorboard",
+            "check_for_nan": True,
+        }
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    max_iterations: int = 3000  # the budget cap
+    time_budget_s: float | None = None  # wall-clock cap for the whole packed run
+    eval_interval: int = 100  # iterations between evaluations
+    success_streak: int = 2  # consecutive successful evaluations that stop training early
+    eval_envs: int = 1  # deterministic: one full-length episode per motion tells
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,248 @@
+"""The batched tracking environment (rsl-rl-lib's VecEnv): several motions share one simulator.
+
+Env ``i`` tracks motion ``motion_of[i]``; envs of one motion are contiguous, so each motion's policy
+sees its own slice (``slices``). One ``step`` advances every world by one 50 Hz policy step.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from pipeline import rotations as rot
+from pipeline.motion import Motion
+from pipeline.robot.model import Robot
+from pipeline.tracking import terms
+from pipeline.tracking.config import EnvConfig
+from pipeline.tracking.reference import POLICY_FPS, ReferenceMotions
+from pipeline.tracking.sampling import AdaptiveSampler
+from pipeline.tracking.sim import TrackingSim
+
+OBSERVATION_LAYOUT = (
+    ("reference_joint_pos", "J"),
+    ("reference_joint_vel", "J"),
+    ("reference_anchor_pos_b", 3),
+    ("reference_anchor_ori_b", 6),
+    ("base_lin_vel_b", 3),
+    ("base_ang_vel_b", 3),
+    ("joint_pos_rel", "J"),
+    ("joint_vel", "J"),
+    ("last_action", "J"),
+)
+
+
+class TrackingEnv:
+    def __init__(self, robot: Robot, motions: list[Motion], config: EnvConfig, device: str = "cpu", seed: int = 0):
+        if config.num_envs % len(motions):
+            raise ValueError(f"{config.num_envs} envs do not split evenly over {len(motions)} motions")
+        if abs(config.sim_dt * config.decimation * POLICY_FPS - 1) > 1e-6:
+            raise ValueError("sim_dt × decimation must be the 50 Hz policy step")
+        self.robot, self.cfg = robot, config
+        self.device = torch.device(device)
+        self.num_envs, self.num_actions = config.num_envs, len(robot.description.joints)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.sim = TrackingSim(robot, config.num_envs, config.sim_dt, config.decimation, device)
+        self.ref = ReferenceMotions.build(robot, motions, self.device)
+        per = config.num_envs // len(motions)
+        self.envs_per_motion = per
+        self.motion_of = torch.arange(len(motions), device=self.device).repeat_interleave(per)
+        self.slices = [slice(m * per, (m + 1) * per) for m in range(len(motions))]
+        self.max_episode_length = int(self.ref.length.max())
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.frame = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.dt = config.sim_dt * config.decimation
+        self.sampler = AdaptiveSampler(
+            self.ref.length,
+            round(config.sampling_bin_s * POLICY_FPS),
+            config.sampling_uniform_share,
+            config.sampling_decay,
+        )
+        d = robot.description
+        self.default_joint_pos = torch.tensor(d.default_pose.joints, dtype=torch.float32, device=self.device)
+        self.action_scale = d.tracking.action_scale
+        self.joint_limits = torch.as_tensor(robot.joint_limits, dtype=torch.float32, device=self.device)
+        self.anchor = robot.anchor_index
+        foot_body, foot_offset = robot.point_indices(d.feet)
+        self.foot_body = torch.as_tensor(foot_body, device=self.device)
+        self.foot_offset = torch.as_tensor(foot_offset, dtype=torch.float32, device=self.device)
+        self.end_bodies = self.foot_body  # the calves carry the feet
+        self.actions = torch.zeros(self.num_envs, self.num_actions, device=self.device)
+        self.last_actions = torch.zeros_like(self.actions)
+        self.push_timer = torch.zeros(self.num_envs, device=self.device)
+        self._prev_pos = self._prev_quat = None
+        self.reset_all()
+
+    # --- reference and robot bodies -----------------------------------------------------------
+    def _ref_bodies(self) -> terms.Bodies:
+        idx = self.ref.index(self.motion_of, self.frame)
+        r = self.ref
+        return terms.Bodies(r.body_pos[idx], r.body_quat[idx], r.body_lin_vel[idx], r.body_ang_vel[idx])
+
+    def _robot_bodies(self) -> terms.Bodies:
+        pos, quat = self.sim.body_pos(), self.sim.body_quat()
+        # Body velocities by finite difference over the policy step (reset envs start from rest).
+        lin = (pos - self._prev_pos) / self.dt
+        ang = rot.log(rot.multiply(quat, rot.conjugate(self._prev_quat))) / self.dt
+        return terms.Bodies(pos, quat, lin, ang)
+
+    def _feet(self, bodies: terms.Bodies) -> torch.Tensor:
+        q = bodies.quat[:, self.foot_body]
+        return bodies.pos[:, self.foot_body] + rot.rotate(q, self.foot_offset.expand(len(q), -1, -1))
+
+    # --- resets ---------------------------------------------------------------------------------
+    def reset_all(self) -> None:
+        self._reset(torch.arange(self.num_envs, device=self.device))
+
+    def _reset(self, envs: torch.Tensor) -> None:
+        if len(envs) == 0:
+            return
+        cfg, g, n = self.cfg, self.generator, len(envs)
+        motion = self.motion_of[envs]
+        frame = self.sampler.sample(motion, g) if cfg.randomise else torch.zeros_like(motion)
+        self.frame[envs] = frame
+        idx = self.ref.index(motion, frame)
+        state = self.ref.root_state[idx].clone()
+        lin_vel = self.ref.body_lin_vel[idx, self.anchor].clone()
+        ang_vel_w = self.ref.body_ang_vel[idx, self.anchor].clone()
+        joint_vel = self.ref.joint_vel[idx].clone()
+        if cfg.randomise:
+
+            def noise(*shape, scale):
+                return (torch.rand(*shape, device=self.device, generator=g) * 2 - 1) * scale
+
+            state[:, :2] += noise(n, 2, scale=cfg.reset_pos)
+            state[:, 2] += noise(n, scale=cfg.reset_pos / 5)
+            rpy = torch.stack(
+                [noise(n, scale=cfg.reset_rot), noise(n, scale=cfg.reset_rot), noise(n, scale=2 * cfg.reset_rot)], -1
+            )
+            state[:, 3:7] = rot.normalize(rot.multiply(rot.exp(rpy), state[:, 3:7]))
+            state[:, 7:] = torch.clamp(
+                state[:, 7:] + noise(n, self.num_actions, scale=cfg.reset_joint), *self.joint_limits.T
+            )
+            lin_vel += noise(n, 3, scale=cfg.reset_lin_vel)
+            ang_vel_w += noise(n, 3, scale=cfg.reset_ang_vel)
+            self.sim.randomise_physics(envs, cfg.friction_range, cfg.base_mass_scale, g)
+            lo, hi = cfg.push_interval_s
+            self.push_timer[envs] = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
+        self.sim.set_state(envs, state, lin_vel, rot.rotate_inverse(state[:, 3:7], ang_vel_w), joint_vel)
+        self.episode_length_buf[envs] = 0
+        self.actions[envs] = 0.0
+        self.last_actions[envs] = 0.0
+        self.sim.forward()
+        pos, quat = self.sim.body_pos(), self.sim.body_quat()
+        if self._prev_pos is None:
+            self._prev_pos, self._prev_quat = pos.clone(), quat.clone()
+        # Start from the reference's velocity, so that the first finite difference is not a jolt.
+        self._prev_pos[envs] = pos[envs] - self.ref.body_lin_vel[idx] * self.dt
+        self._prev_quat[envs] = quat[envs]
+
+    def _push(self) -> None:
+        if not self.cfg.randomise:
+            return
+        self.push_timer -= self.dt
+        due = torch.nonzero(self.push_timer <= 0).squeeze(1)
+        if len(due) == 0:
+            return
+        kick = (torch.rand(len(due), 2, device=self.device, generator=self.generator) * 2 - 1) * self.cfg.push_velocity
+        r = self.sim.root
+        self.sim.qvel[due, r : r + 2] += kick
+        lo, hi = self.cfg.push_interval_s
+        self.push_timer[due] = lo + torch.rand(len(due), device=self.device, generator=self.generator) * (hi - lo)
+
+    # --- VecEnv -----------------------------------------------------------------------------------
+    def get_observations(self) -> TensorDict:
+        robot, ref = self._robot_bodies(), self._ref_bodies()
+        return self._observations(robot, ref)
+
+    def _observations(self, robot: terms.Bodies, ref: terms.Bodies) -> TensorDict:
+        idx = self.ref.index(self.motion_of, self.frame)
+        anchor_pos, anchor_ori = terms.anchor_in_robot_frame(robot, ref, self.anchor)
+        root_q = robot.quat[:, self.anchor]
+        parts = [
+            self.ref.joint_pos[idx],
+            self.ref.joint_vel[idx],
+            anchor_pos,
+            anchor_ori,
+            rot.rotate_inverse(root_q, self.sim.root_lin_vel_world()),
+            self.sim.root_ang_vel_body().clone(),
+            self.sim.joint_pos() - self.default_joint_pos,
+            self.sim.joint_vel().clone(),
+            self.actions.clone(),
+        ]
+        clean = torch.cat(parts, dim=-1)
+        if self.cfg.noise:
+            c = self.cfg
+            scales = [0, 0, c.noise_anchor_pos, c.noise_anchor_ori, c.noise_lin_vel, c.noise_ang_vel,
+                      c.noise_joint_pos, c.noise_joint_vel, 0]  # fmt: skip
+            width = torch.cat(
+                [torch.full((p.shape[1],), s, device=self.device) for p, s in zip(parts, scales, strict=True)]
+            )
+            policy = clean + (torch.rand(clean.shape, device=self.device, generator=self.generator) * 2 - 1) * width
+        else:
+            policy = clean
+        body_pos, body_ori = terms.bodies_in_anchor_frame(robot, self.anchor)
+        critic = torch.cat([clean, body_pos, body_ori], dim=-1)
+        return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs])
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        self.last_actions = self.actions
+        self.actions = actions.detach().clone()
+        self._prev_pos, self._prev_quat = self.sim.body_pos().clone(), self.sim.body_quat().clone()
+        self.sim.step(self.default_joint_pos + self.action_scale * self.actions)
+        self.frame += 1
+        self.episode_length_buf += 1
+        robot, ref = self._robot_bodies(), self._ref_bodies()
+        reward, parts = self._rewards(robot, ref)
+        reasons = terms.terminations(
+            robot, ref, self.anchor, self._feet(robot), self._feet(ref), self.end_bodies,
+            self.cfg.anchor_height_limit, self.cfg.gravity_limit, self.cfg.end_effector_height_limit,
+        )  # fmt: skip
+        terminated = reasons["anchor_height"] | reasons["orientation"] | reasons["end_effector"]
+        time_out = self.frame >= self.ref.length[self.motion_of] - 1
+        dones = terminated | time_out
+        # Per-env terms and metrics of this step, before any reset (runners slice them per motion).
+        self.last_terms = {f"Episode_Reward/{k}": v for k, v in parts.items()}
+        self.last_terms.update({f"Termination/{k}": v.float() for k, v in reasons.items()})
+        self.last_metrics = self._metrics(robot, ref)
+        self.last_terminated, self.last_time_out = terminated, time_out & ~terminated
+        log = {k: v.mean() for k, v in self.last_terms.items()}
+        done_envs = torch.nonzero(dones).squeeze(1)
+        if len(done_envs):
+            self.sampler.record(self.motion_of[done_envs], self.frame[done_envs], terminated[done_envs])
+            self._reset(done_envs)
+        self._push()
+        obs = self._observations(self._robot_bodies(), self._ref_bodies())
+        extras = {"time_outs": time_out & ~terminated, "log": log}
+        return obs, reward, dones, extras
+
+    def _rewards(self, robot: terms.Bodies, ref: terms.Bodies) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        w, s = self.cfg.weights, self.cfg.stds
+        errors = terms.tracking_errors(robot, ref, self.anchor)
+        parts = {name: getattr(w, name) * terms.kernel(err, getattr(s, name)) for name, err in errors.items()}
+        parts["action_rate"] = w.action_rate * ((self.actions - self.last_actions) ** 2).sum(-1)
+        parts["joint_limit"] = w.joint_limit * terms.joint_limit_violation(
+            self.sim.joint_pos(), self.joint_limits, self.cfg.soft_joint_limit
+        )
+        parts["self_collision"] = w.self_collision * self.sim.self_contacts()
+        total = torch.stack(list(parts.values())).sum(0) * self.dt
+        return total, parts
+
+    def _metrics(self, robot: terms.Bodies, ref: terms.Bodies) -> dict[str, torch.Tensor]:
+        """Per-env tracking errors: joints (rad), bodies re-anchored (m), root position (m) and orientation (rad)."""
+        idx = self.ref.index(self.motion_of, self.frame)
+        rel_pos, _ = terms.relative_targets(robot, ref, self.anchor)
+        a = self.anchor
+        return {
+            "joint": (self.ref.joint_pos[idx] - self.sim.joint_pos()).abs().mean(-1),
+            "body_pos": (rel_pos - robot.pos).norm(dim=-1).mean(-1),
+            "root_pos": (ref.pos[:, a] - robot.pos[:, a]).norm(dim=-1),
+            "root_ori": rot.angle_between(ref.quat[:, a], robot.quat[:, a]),
+        }
+
+    # --- views for several policies ---------------------------------------------------------------
+    def observation_sizes(self) -> dict[str, int]:
+        j = self.num_actions
+        return {name: (j if size == "J" else size) for name, size in OBSERVATION_LAYOUT}
+
+    def __repr__(self) -> str:
+        return f"TrackingEnv({self.num_envs} envs, {len(self.slices)} motions, {self.device})"

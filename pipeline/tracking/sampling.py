@@ -1,0 +1,60 @@
+"""Adaptive start-time sampling (BeyondMimic): episodes start more often just before where they fail.
+
+Each motion's time is split into bins; a failure in a bin raises that bin's failure estimate (an
+exponential moving average). Start bins are drawn from the estimate smoothed towards earlier bins,
+mixed with a uniform share so that every part of the motion keeps being practised.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class AdaptiveSampler:
+    def __init__(
+        self,
+        lengths: torch.Tensor,
+        frames_per_bin: int,
+        uniform_share: float,
+        decay: float,
+        lookahead: int = 3,
+        falloff: float = 0.8,
+    ):
+        self.device = lengths.device
+        self.lengths = lengths
+        self.frames_per_bin = max(1, frames_per_bin)
+        self.bins = ((lengths + self.frames_per_bin - 1) // self.frames_per_bin).clamp_min(1)
+        self.max_bins = int(self.bins.max())
+        self.valid = torch.arange(self.max_bins, device=self.device)[None] < self.bins[:, None]  # (M, nb)
+        self.failures = torch.zeros(len(lengths), self.max_bins, device=self.device)
+        self.uniform_share, self.decay = uniform_share, decay
+        self.kernel = falloff ** torch.arange(lookahead, device=self.device, dtype=torch.float32)
+
+    def record(self, motion: torch.Tensor, frame: torch.Tensor, failed: torch.Tensor) -> None:
+        """Episodes of ``motion`` ending at ``frame``; ``failed`` marks terminations (not time-outs)."""
+        hits = torch.zeros_like(self.failures)
+        hits.index_put_((motion[failed], (frame[failed] // self.frames_per_bin).clamp(max=self.max_bins - 1)),
+                        torch.ones(int(failed.sum()), device=self.device), accumulate=True)  # fmt: skip
+        seen = torch.zeros_like(self.failures)
+        seen.index_put_((motion, (frame // self.frames_per_bin).clamp(max=self.max_bins - 1)),
+                        torch.ones(len(motion), device=self.device), accumulate=True)  # fmt: skip
+        rate = torch.where(seen > 0, hits / seen.clamp_min(1), self.failures)
+        self.failures = torch.where(seen > 0, (1 - self.decay) * self.failures + self.decay * rate, self.failures)
+
+    def probabilities(self) -> torch.Tensor:
+        """(M, max_bins) start-bin probabilities per motion."""
+        padded = torch.nn.functional.pad(self.failures, (0, len(self.kernel) - 1))
+        smoothed = padded.unfold(1, len(self.kernel), 1) @ self.kernel  # bin b looks ahead to b..b+k
+        smoothed = smoothed * self.valid
+        total = smoothed.sum(1, keepdim=True)
+        focus = torch.where(total > 0, smoothed / total.clamp_min(1e-12), self.valid / self.bins[:, None])
+        uniform = self.valid / self.bins[:, None]
+        return self.uniform_share * uniform + (1 - self.uniform_share) * focus
+
+    def sample(self, motion: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Start frames for envs tracking ``motion``."""
+        probs = self.probabilities()[motion]
+        bins = torch.multinomial(probs, 1, generator=generator).squeeze(1)
+        offset = torch.rand(len(motion), device=self.device, generator=generator) * self.frames_per_bin
+        frame = bins * self.frames_per_bin + offset.long()
+        return torch.minimum(frame, self.lengths[motion] - 2).clamp_min(0)

@@ -1,0 +1,173 @@
+"""N worlds of the robot on mujoco_warp, PD position-controlled, with torch views of the state.
+
+The robot's actuators become position servos about a target (kp, kd from the description; the motor
+torque limits are kept as force limits). The same code runs on a CUDA device (the decimated steps
+captured as one CUDA graph) and on warp's CPU device.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import mujoco
+import numpy as np
+import torch
+import warp as wp
+
+from pipeline.robot.model import Robot
+
+
+def pd_model(robot: Robot, sim_dt: float) -> mujoco.MjModel:
+    spec = robot.spec.copy()  # already a scene: floor included
+    kp, kd = robot.description.kp, robot.description.kd
+    by_joint = {a.target: a for a in spec.actuators}
+    if set(by_joint) != set(robot.description.joints):
+        raise ValueError("tracking needs one actuator per joint of the description")
+    for i, joint in enumerate(robot.description.joints):
+        act = by_joint[joint]
+        torque = np.array(act.ctrlrange if act.ctrllimited else act.forcerange, dtype=float)
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.gainprm[0] = kp[i]
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.biasprm[:3] = [0.0, -kp[i], -kd[i]]
+        if np.any(torque != 0):
+            act.forcerange, act.forcelimited = torque, True
+        act.ctrllimited = False
+    spec.option.timestep = sim_dt
+    return spec.compile()
+
+
+def device_name(device: str) -> str:
+    """torch device → warp device ("cuda" → "cuda:0")."""
+    return "cuda:0" if device == "cuda" else device
+
+
+class TrackingSim:
+    def __init__(self, robot: Robot, num_envs: int, sim_dt: float, decimation: int, device: str = "cpu"):
+        import mujoco_warp as mjw
+
+        self.mjw = mjw
+        self.robot, self.num_envs, self.decimation = robot, num_envs, decimation
+        self.device = torch.device(device)
+        self.wp_device = device_name(device)
+        self.mj_model = pd_model(robot, sim_dt)
+        data = mujoco.MjData(self.mj_model)
+        data.qpos[:] = robot.state_to_qpos(robot.default_state())
+        mujoco.mj_forward(self.mj_model, data)
+        with wp.ScopedDevice(self.wp_device):
+            self.model = mjw.put_model(self.mj_model, batch_sizes={"geom_friction": num_envs, "body_mass": num_envs})
+            self.data = mjw.put_data(self.mj_model, data, nworld=num_envs, nconmax=24, njmax=96)
+        t = wp.to_torch
+        self.qpos, self.qvel, self.ctrl = t(self.data.qpos), t(self.data.qvel), t(self.data.ctrl)
+        self.xpos, self.xquat = t(self.data.xpos), t(self.data.xquat)
+        self.geom_friction, self.body_mass = t(self.model.geom_friction), t(self.model.body_mass)
+        self.nominal_friction = self.geom_friction.clone()
+        self.nominal_mass = self.body_mass.clone()
+        self.contact_geom, self.contact_world = t(self.data.contact.geom), t(self.data.contact.worldid)
+        self.contact_dist, self.ncontact = t(self.data.contact.dist), t(self.data.nacon)
+        m = self.mj_model
+        # ctrl columns in the description's joint order (actuators may be declared in any order).
+        actuator_joint = [m.joint(int(m.actuator_trnid[a, 0])).name for a in range(m.nu)]
+        self.ctrl_index = torch.tensor([actuator_joint.index(j) for j in robot.description.joints], device=self.device)
+        self.qpos_adr = torch.as_tensor(robot.joint_qpos_adr, device=self.device)
+        self.dof_adr = torch.as_tensor(robot.joint_dof_adr, device=self.device)
+        self.root = robot.root_qpos_adr
+        self.body_ids = torch.as_tensor(robot.body_ids, device=self.device)
+        self.robot_geom = torch.as_tensor(np.isin(m.geom_bodyid, robot.body_ids), device=self.device)
+        # Geoms of one body or of a parent and child touch by construction; the rest is self-collision.
+        parent = m.body_parentid[m.geom_bodyid]
+        self._geom_body = torch.as_tensor(m.geom_bodyid, device=self.device)
+        self._geom_parent = torch.as_tensor(parent, device=self.device)
+        self._graph = None
+
+    # --- state ------------------------------------------------------------------------------------
+    def set_state(
+        self,
+        envs: torch.Tensor,
+        states: torch.Tensor,
+        root_lin_vel: torch.Tensor,
+        root_ang_vel_body: torch.Tensor,
+        joint_vel: torch.Tensor,
+    ) -> None:
+        r = self.root
+        self.qpos[envs, r : r + 7] = states[:, :7]
+        self.qpos[envs.unsqueeze(1), self.qpos_adr] = states[:, 7:]
+        self.qvel[envs] = 0.0
+        self.qvel[envs, r : r + 3] = root_lin_vel
+        self.qvel[envs, r + 3 : r + 6] = root_ang_vel_body
+        self.qvel[envs.unsqueeze(1), self.dof_adr] = joint_vel
+        self.ctrl[envs.unsqueeze(1), self.ctrl_index] = states[:, 7:]
+
+    def forward(self) -> None:
+        """Recompute positions after states were written (kinematics for all worlds)."""
+        with wp.ScopedDevice(self.wp_device), self._torch_stream():
+            self.mjw.kinematics(self.model, self.data)
+
+    def _torch_stream(self):
+        if self.device.type == "cuda":
+            return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream()))
+        return contextlib.nullcontext()
+
+    def step(self, targets: torch.Tensor) -> None:
+        """Hold the PD targets for `decimation` physics steps."""
+        self.ctrl[:, self.ctrl_index] = targets
+        # On CUDA warp works on torch's stream, so the targets written above land before the physics runs.
+        with wp.ScopedDevice(self.wp_device), self._torch_stream():
+            if self.device.type != "cuda":
+                for _ in range(self.decimation):
+                    self.mjw.step(self.model, self.data)
+                return
+            if self._graph is None:
+                self.mjw.step(self.model, self.data)  # compile and warm up outside the capture
+                with wp.ScopedCapture() as capture:
+                    for _ in range(self.decimation):
+                        self.mjw.step(self.model, self.data)
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+
+    # --- views ------------------------------------------------------------------------------------
+    def joint_pos(self) -> torch.Tensor:
+        return self.qpos[:, self.qpos_adr]
+
+    def joint_vel(self) -> torch.Tensor:
+        return self.qvel[:, self.dof_adr]
+
+    def root_lin_vel_world(self) -> torch.Tensor:
+        return self.qvel[:, self.root : self.root + 3]
+
+    def root_ang_vel_body(self) -> torch.Tensor:
+        return self.qvel[:, self.root + 3 : self.root + 6]
+
+    def body_pos(self) -> torch.Tensor:
+        return self.xpos[:, self.body_ids]
+
+    def body_quat(self) -> torch.Tensor:
+        return self.xquat[:, self.body_ids]
+
+    def self_contacts(self) -> torch.Tensor:
+        """(N,) number of touching robot-robot geom pairs that are not one body or a parent and child."""
+        n = self.contact_geom.shape[0]
+        active = torch.arange(n, device=self.device) < self.ncontact[0]
+        g1, g2 = self.contact_geom[:, 0].long(), self.contact_geom[:, 1].long()
+        valid = active & (g1 >= 0) & (g2 >= 0)
+        g1, g2 = g1.clamp_min(0), g2.clamp_min(0)
+        b1, b2 = self._geom_body[g1], self._geom_body[g2]
+        related = (b1 == b2) | (self._geom_parent[g1] == b2) | (self._geom_parent[g2] == b1)
+        hit = valid & self.robot_geom[g1] & self.robot_geom[g2] & ~related & (self.contact_dist < 0)
+        counts = torch.zeros(self.num_envs, device=self.device)
+        return counts.index_add_(0, self.contact_world.long().clamp_min(0), hit.float())
+
+    # --- randomisation ----------------------------------------------------------------------------
+    def randomise_physics(
+        self,
+        envs: torch.Tensor,
+        friction: tuple[float, float],
+        base_mass: tuple[float, float],
+        generator: torch.Generator,
+    ) -> None:
+        n = len(envs)
+        scale = torch.empty(n, 1, device=self.device).uniform_(*friction, generator=generator)
+        self.geom_friction[envs, :, 0] = scale.expand(n, self.geom_friction.shape[1])
+        base = int(self.robot.body_ids[self.robot.anchor_index])
+        mass = torch.empty(n, device=self.device).uniform_(*base_mass, generator=generator)
+        self.body_mass[envs, base] = self.nominal_mass[0, base] * mass

@@ -1,0 +1,84 @@
+"""The batched env on warp's CPU device: layout, resets, packing, terminations, the standing case."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from pipeline.motion import Motion
+from pipeline.tracking.config import EnvConfig
+from pipeline.tracking.env import TrackingEnv
+from pipeline.tracking.evaluate import evaluate
+from pipeline.tracking.sampling import AdaptiveSampler
+
+
+def _zero_policy(obs):
+    return torch.zeros(obs.batch_size[0], 12)
+
+
+def test_a_standing_reference_is_tracked_by_zero_actions(go2, standing):
+    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    (result,) = evaluate(env, [_zero_policy])
+    assert result.success and result.steps == standing.num_frames - 1
+    assert result.mpjpe_deg < 5.0 and result.mrpe_cm < 5.0 and result.mroe_deg < 3.0, result
+
+
+def test_observations_follow_the_recorded_layout(go2, standing):
+    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    obs = env.get_observations()
+    sizes = env.observation_sizes()
+    assert obs["policy"].shape == (2, sum(sizes.values()))
+    assert obs["critic"].shape == (2, sum(sizes.values()) + 9 * len(go2.body_names))
+    at = 0
+    parts = {}
+    for name, size in sizes.items():
+        parts[name] = obs["policy"][:, at : at + size]
+        at += size
+    # Reset onto the reference: its anchor sits on the robot's, the joints are the default pose.
+    assert torch.allclose(parts["reference_anchor_pos_b"], torch.zeros(2, 3), atol=1e-4)
+    assert torch.allclose(parts["reference_anchor_ori_b"], torch.tensor([1.0, 0, 0, 1, 0, 0]).expand(2, 6), atol=1e-4)
+    assert torch.allclose(parts["joint_pos_rel"], torch.zeros(2, 12), atol=1e-5)
+    assert torch.allclose(parts["reference_joint_pos"], torch.tensor(go2.default_state()[7:], dtype=torch.float32))
+
+
+def test_several_motions_share_one_simulator(go2, standing):
+    crouch = standing.states.copy()
+    crouch[:, 2] -= 0.05
+    crouch[:, [8, 11, 14, 17]] += 0.3
+    crouch[:, [9, 12, 15, 18]] -= 0.5
+    motions = [standing, Motion(crouch, 50.0, name="crouch")]
+    env = TrackingEnv(go2, motions, EnvConfig(num_envs=6).evaluation(6))
+    assert env.motion_of.tolist() == [0, 0, 0, 1, 1, 1] and env.slices == [slice(0, 3), slice(3, 6)]
+    joints = env.sim.joint_pos()
+    assert torch.allclose(joints[:3], torch.tensor(standing.states[0, 7:], dtype=torch.float32), atol=1e-5)
+    assert torch.allclose(joints[3:], torch.tensor(crouch[0, 7:], dtype=torch.float32), atol=1e-5)
+
+
+def test_a_reference_the_robot_cannot_follow_terminates(go2, standing):
+    flying = standing.states.copy()
+    flying[20:, 2] += np.linspace(0, 1.0, len(flying) - 20)  # the reference rises a metre into the air
+    env = TrackingEnv(go2, [Motion(flying, 50.0, name="fly")], EnvConfig(num_envs=1).evaluation(1))
+    (result,) = evaluate(env, [_zero_policy])
+    assert not result.success and 20 < result.steps < len(flying) - 1
+
+
+def test_training_resets_are_randomised_and_start_anywhere(go2, standing):
+    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=8), seed=3)
+    assert len(set(env.frame.tolist())) > 1
+    spread = env.sim.qpos[:, :2].std(0)
+    assert (spread > 1e-3).all()
+    friction = env.sim.geom_friction[:, 0, 0]
+    assert friction.min() >= 0.3 and friction.max() <= 1.6 and friction.std() > 0.01
+
+
+def test_adaptive_sampling_starts_more_often_before_failures():
+    sampler = AdaptiveSampler(torch.tensor([500]), frames_per_bin=50, uniform_share=0.1, decay=0.5)
+    motion = torch.zeros(200, dtype=torch.long)
+    for _ in range(5):
+        sampler.record(motion, torch.full((200,), 310), torch.ones(200, dtype=torch.bool))  # failures in bin 6
+    p = sampler.probabilities()[0]
+    assert p.argmax() == 6 and p[5] > p[2] and p[4] > p[2]  # the bin of failure, then those just before
+    assert p.min() > 0 and torch.isclose(p.sum(), torch.tensor(1.0))
+    frames = sampler.sample(torch.zeros(1000, dtype=torch.long), torch.Generator().manual_seed(0))
+    share = ((frames >= 200) & (frames < 350)).float().mean()
+    assert share > 0.6 and frames.max() <= 498
