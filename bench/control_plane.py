@@ -22,7 +22,6 @@ from sqlalchemy import insert, select, update
 
 from api.app import create_app
 from services import apikeys, records
-from services.artifacts import ArtifactStore
 from services.container import Services
 from services.dataset import DatasetStore
 from services.db import Database
@@ -32,6 +31,7 @@ from services.models import Motion, StageRun, utcnow
 from services.records import PromptIn
 from services.settings import Settings
 from workers import runtime
+from workers.artifacts import ArtifactStore
 from workers.contract import StageContext, StageResult, StageSpec
 
 

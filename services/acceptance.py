@@ -7,9 +7,9 @@ from typing import Any
 
 from pipeline.motion.formats.native import read_native
 from pipeline.motion.resample import resample
-from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
 from services.models import Motion, Prompt
+from workers.artifacts import ArtifactStore
 
 
 class DatasetAcceptor:

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 from pipeline.prompts.base import PromptProposer
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.prompts.openai_compat import OpenAICompatProposer
-from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
 from services.db import Database
 from services.records import PromptIn
 from services.settings import Settings
+from workers.artifacts import ArtifactStore
 
 # (count, seed) → prompts; the built-in grammar proposer or an LLM endpoint.
 Proposer = Callable[[int, int], list[PromptIn]]

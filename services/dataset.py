@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 
 from pipeline.motion import Motion
 from pipeline.motion.formats.native import read_native, write_native
-from services.artifacts import motion_key
+from workers.artifacts import motion_key
 
 FORMAT = "unimo.dataset/1"
 STATE_LAYOUT = "root_pos xyz (3), root_quat w x y z (4), joints FL FR RL RR x (hip, thigh, calf) (12)"

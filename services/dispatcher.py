@@ -20,11 +20,11 @@ import structlog
 from sqlalchemy import select
 
 from services import records
-from services.artifacts import ArtifactStore, run_prefix
 from services.db import Database
 from services.lifecycle import MotionState, RunState, validate_pipeline
 from services.models import Batch, Motion, Prompt, StageRun
 from services.settings import Settings
+from workers.artifacts import ArtifactStore, run_prefix
 from workers.contract import StageContext, StageResult, StageSpec
 from workers.runtime import StageRunner
 
@@ -125,7 +125,13 @@ class Dispatcher:
         motion = session.get(Motion, run.motion_id)
         batch = session.get(Batch, motion.batch_id)
         prompt = session.get(Prompt, motion.prompt_id)
-        stage_settings = (batch.settings or {}).get("stages", {}).get(run.stage, {})
+        recorded = batch.settings or {}
+        # A stage sees its own settings plus what every stage may need: the gates and the batch seed.
+        stage_settings = {
+            "gates": recorded.get("gates", {}),
+            "seed": recorded.get("seed", 0),
+            **recorded.get("stages", {}).get(run.stage, {}),
+        }
         return StageContext(
             motion_id=motion.id,
             batch_id=batch.id,

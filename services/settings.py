@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -25,6 +26,9 @@ class Settings(BaseSettings):
     llm_model: str = ""
     llm_api_key: str = ""
     llm_timeout_s: float = 60.0
+
+    # Ray resources of each stage's tries, e.g. {"tracking": {"num_gpus": 1, "max_concurrency": 8}}.
+    stage_resources: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
     # Dispatcher.
     max_in_flight: int = 16

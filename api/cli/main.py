@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from api.cli import control, extraction, generate, motion, robot, serve, track
+from api.cli import control, extraction, generate, motion, robot, run, serve, track
 from services.logs import configure_logging
 
 app = typer.Typer(
@@ -38,6 +38,7 @@ app.command()(control.status)
 app.command()(control.cancel)
 app.command()(serve.serve)
 app.command()(track.track)
+app.command()(run.run)
 
 
 if __name__ == "__main__":  # pragma: no cover

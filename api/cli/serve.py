@@ -15,6 +15,7 @@ from services.acceptance import DatasetAcceptor
 from services.dispatcher import Dispatcher
 from workers import runtime
 from workers.contract import StageSpec
+from workers.pipeline import default_pipeline
 
 
 def load_pipeline(ref: str) -> list[StageSpec]:
@@ -35,14 +36,17 @@ def load_pipeline(ref: str) -> list[StageSpec]:
 def serve(
     host: Annotated[str, typer.Option(help="Interface to listen on")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port")] = 8000,
-    pipeline: Annotated[str | None, typer.Option(help="Stages to dispatch, MODULE:ATTR (list of StageSpec)")] = None,
+    pipeline: Annotated[
+        str | None, typer.Option(help="Stages to dispatch, MODULE:ATTR (default: the product's pipeline)")
+    ] = None,
+    dispatch: Annotated[bool, typer.Option(help="Dispatch submitted work (off: API and dashboard only)")] = True,
 ) -> None:
-    """Run the REST API and dashboard; with --pipeline, also dispatch submitted work over Ray."""
+    """Run the REST API and dashboard, and dispatch submitted work over Ray."""
     services = load_services()
     stop = threading.Event()
     worker: threading.Thread | None = None
-    if pipeline:
-        specs = load_pipeline(pipeline)
+    if dispatch:
+        specs = load_pipeline(pipeline) if pipeline else default_pipeline(services.settings.stage_resources)
         runtime.connect(services.settings.ray_address, services.settings.ray_num_cpus)
         acceptor = DatasetAcceptor(services.artifacts, services.dataset)
         dispatcher = Dispatcher(services.db, specs, services.artifacts, services.settings, acceptor=acceptor)
@@ -50,7 +54,7 @@ def serve(
         worker.start()
         err.print(f"dispatching stages {[s.stage for s in specs]} as {dispatcher.name}")
     else:
-        err.print("no --pipeline given: serving the API and dashboard only")
+        err.print("--no-dispatch: serving the API and dashboard only")
     err.print(f"dashboard: http://{host}:{port}/   API: http://{host}:{port}/docs")
     try:
         uvicorn.run(create_app(services), host=host, port=port, log_level="info")

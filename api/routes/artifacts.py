@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import StreamingResponse
 
 from api.deps import ReadAccess, ServicesDep
-from services.artifacts import ArtifactError, check_key
+from workers.artifacts import ArtifactError, check_key
 
 router = APIRouter(prefix="/artifacts", tags=["artifacts"], dependencies=[ReadAccess])
 

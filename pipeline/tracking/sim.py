@@ -56,7 +56,7 @@ class TrackingSim:
         mujoco.mj_forward(self.mj_model, data)
         with wp.ScopedDevice(self.wp_device):
             self.model = mjw.put_model(self.mj_model, batch_sizes={"geom_friction": num_envs, "body_mass": num_envs})
-            self.data = mjw.put_data(self.mj_model, data, nworld=num_envs, nconmax=24, njmax=96)
+            self.data = mjw.put_data(self.mj_model, data, nworld=num_envs, nconmax=64, njmax=320)
         t = wp.to_torch
         self.qpos, self.qvel, self.ctrl = t(self.data.qpos), t(self.data.qvel), t(self.data.ctrl)
         self.xpos, self.xquat = t(self.data.xpos), t(self.data.xquat)

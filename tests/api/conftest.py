@@ -5,10 +5,10 @@ from fastapi.testclient import TestClient
 
 from api.app import create_app
 from services import apikeys
-from services.artifacts import ArtifactStore
 from services.container import Services
 from services.dataset import DatasetStore
 from services.settings import Settings
+from workers.artifacts import ArtifactStore
 
 
 @pytest.fixture

@@ -11,12 +11,12 @@ from schemathesis.checks import not_a_server_error
 
 from api.app import create_app
 from services import apikeys
-from services.artifacts import ArtifactStore
 from services.container import Services
 from services.dataset import DatasetStore
 from services.db import Database
 from services.settings import Settings
 from tests.seed import seed_batch
+from workers.artifacts import ArtifactStore
 
 
 def _app_with_data():

@@ -12,7 +12,7 @@ import numpy as np
 
 from pipeline.motion import Motion
 from pipeline.motion.formats.native import write_native
-from services.artifacts import ArtifactStore
+from workers.artifacts import ArtifactStore
 from workers.contract import StageContext, StageResult
 
 STAND = np.array([0, 0, 0.27, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4])

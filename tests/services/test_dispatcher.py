@@ -8,7 +8,6 @@ from sqlalchemy import func, select
 
 from services import records
 from services.acceptance import DatasetAcceptor
-from services.artifacts import ArtifactStore
 from services.dataset import DatasetStore
 from services.db import DispatcherLockError
 from services.dispatcher import Dispatcher
@@ -16,6 +15,7 @@ from services.models import Motion, StageRun
 from services.records import PromptIn
 from services.settings import Settings
 from tests.services import stages
+from workers.artifacts import ArtifactStore
 from workers.contract import StageSpec
 
 SPECS = [

@@ -10,8 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.motion import Motion
-from services.artifacts import ArtifactError, ArtifactStore, check_key, run_prefix
 from services.dataset import DatasetStore
+from workers.artifacts import ArtifactError, ArtifactStore, check_key, run_prefix
 
 STAND = np.array([0, 0, 0.27, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4])
 

@@ -77,3 +77,18 @@ class ArtifactStore:
             return []
         root = self.root.rstrip("/") + "/"
         return sorted(p.removeprefix(root) for p in self.fs.find(base) if not p.endswith(".tmp"))
+
+    def put_file(self, key: str, local_path: str) -> str:
+        """Upload a local file under ``key`` (atomically, like put_bytes)."""
+        path = self.path(key)
+        self.fs.makedirs(posixpath.dirname(path), exist_ok=True)
+        self.fs.put_file(local_path, f"{path}.tmp")
+        self.fs.mv(f"{path}.tmp", path)
+        return key
+
+    def get_file(self, key: str, local_path: str) -> str:
+        """Download ``key`` to a local file; a missing artifact is an ArtifactError."""
+        if not self.exists(key):
+            raise ArtifactError(f"artifact {key!r} is missing")
+        self.fs.get_file(self.path(key), local_path)
+        return local_path
