@@ -18,6 +18,7 @@ from typing import Any, Protocol
 import ray
 import structlog
 from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
 
 from services import records
 from services.db import Database
@@ -76,6 +77,7 @@ class Dispatcher:
         self._last_flush = 0.0
         self.name = name or f"dispatcher-{uuid.uuid4().hex[:8]}"
         self.in_flight: dict[ray.ObjectRef, _InFlight] = {}
+        self._unrecorded: list[tuple[_InFlight, StageResult | str]] = []  # finished, not yet in the record
         self._last_heartbeat = 0.0
         self._last_reconcile = 0.0
         self._stopped = False
@@ -84,7 +86,16 @@ class Dispatcher:
     # --- one iteration -------------------------------------------------------------------------
     def step(self, wait_s: float | None = None) -> int:
         """Reconcile if due, start pending motions, fill free slots, wait a little, record results.
-        Returns the number of tries recorded."""
+        Returns the number of tries recorded. While the database is unreachable the step does nothing
+        but keep Ray's finished results for later; the loop carries on."""
+        try:
+            return self._step(wait_s)
+        except DBAPIError as exc:
+            self.log.warning("database_unavailable", error=str(exc.orig or exc).splitlines()[0][:200])
+            time.sleep(self.settings.poll_s)
+            return 0
+
+    def _step(self, wait_s: float | None) -> int:
         now = time.monotonic()
         if now - self._last_reconcile >= self.settings.reconcile_s:
             self.reconcile()
@@ -154,14 +165,23 @@ class Dispatcher:
         for ref in ready:
             item = self.in_flight.pop(ref)
             try:
-                result = ray.get(ref)
+                self._unrecorded.append((item, ray.get(ref)))
             except ray.exceptions.TaskCancelledError:
                 continue  # its motion was cancelled; the record already says so
             except Exception as exc:
-                self._record_failure(item, _describe(exc))
-                continue
-            self._record_result(item, result)
+                self._unrecorded.append((item, _describe(exc)))
+        self._record_unrecorded()
         return len(ready)
+
+    def _record_unrecorded(self) -> None:
+        """Record finished tries in order; while the database is away they wait here (none is lost)."""
+        while self._unrecorded:
+            item, outcome = self._unrecorded[0]
+            if isinstance(outcome, StageResult):
+                self._record_result(item, outcome)
+            else:
+                self._record_failure(item, outcome)
+            self._unrecorded.pop(0)
 
     def _record_failure(self, item: _InFlight, error: str) -> None:
         s = self.settings
@@ -213,6 +233,10 @@ class Dispatcher:
         except _Discard:
             self.acceptor.undo(item.motion_id)
             return
+        except DBAPIError:  # the database is away: undo the dataset write; the result waits to be recorded
+            if accept:
+                self.acceptor.undo(item.motion_id)
+            raise
         except Exception as exc:  # a hook or the record failed: undo the dataset write, retry the try
             if accept:
                 self.acceptor.undo(item.motion_id)
@@ -264,16 +288,21 @@ class Dispatcher:
         self.reconcile()
         while not self._stopped:
             self.step()
-            if not self.in_flight:
-                with self.db.session() as session:
-                    if records.unfinished(session, batch_id) == 0:
-                        self._flush(force=True)
-                        return True
+            if not self.in_flight and not self._unrecorded and self._finished(batch_id):
+                self._flush(force=True)
+                return True
             if should_stop is not None and should_stop():
                 break
             if deadline is not None and time.monotonic() > deadline:
                 break
         return False
+
+    def _finished(self, batch_id: int | None) -> bool:
+        try:
+            with self.db.session() as session:
+                return records.unfinished(session, batch_id) == 0
+        except DBAPIError:
+            return False  # cannot tell while the database is away
 
     def serve(self, stop: threading.Event) -> None:
         """Work on whatever is submitted until `stop` is set (the `unimo serve` loop)."""

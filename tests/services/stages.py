@@ -76,3 +76,16 @@ def pipeline() -> list:
         StageSpec("extracting", check, num_cpus=0.5),
         StageSpec("tracking", Track, num_cpus=0.5),
     ]
+
+
+def corrupt_video(ctx: StageContext) -> StageResult:
+    """A generator whose video arrives broken (a cut-off upload): only its first bytes are there."""
+    from pipeline.generation.video_io import VideoMeta
+    from pipeline.robot.model import load_robot
+
+    camera = load_robot("go2").canonical_camera
+    meta = VideoMeta(24.0, camera.width, camera.height, 48, camera.to_dict(), 0, {"text": ctx.prompt}, "sim", "go2")
+    store = ArtifactStore(ctx.artifacts_url)
+    video = store.put_bytes(f"{ctx.output_prefix}/video.mp4", b"\x00\x00\x00\x18ftypisom")
+    meta_key = store.put_bytes(f"{ctx.output_prefix}/video.json", json.dumps(meta.__dict__).encode())
+    return StageResult(outputs={"video": video, "video_meta": meta_key})

@@ -8,14 +8,12 @@ from sqlalchemy import func, select
 
 from services import records
 from services.acceptance import DatasetAcceptor
-from services.dataset import DatasetStore
 from services.db import DispatcherLockError
 from services.dispatcher import Dispatcher
 from services.models import Motion, StageRun
 from services.records import PromptIn
 from services.settings import Settings
 from tests.services import stages
-from workers.artifacts import ArtifactStore
 from workers.contract import StageSpec
 
 SPECS = [
@@ -37,11 +35,6 @@ def _settings(**overrides) -> Settings:
         poll_s=0.05,
     )
     return Settings(**(base | overrides))
-
-
-@pytest.fixture
-def stores(tmp_path):
-    return ArtifactStore(str(tmp_path / "artifacts")), DatasetStore(tmp_path / "dataset")
 
 
 def _dispatcher(db, stores, settings=None, name=None) -> Dispatcher:

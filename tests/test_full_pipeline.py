@@ -1,0 +1,63 @@
+"""The whole pipeline on tiny settings, through the real dispatcher, Ray and every real stage worker:
+every motion ends accepted or rejected with a reason, and the dataset holds exactly the accepted ones."""
+
+from __future__ import annotations
+
+import pytest
+
+from api.cli.run import QUICK_STAGES
+from services import records
+from services.acceptance import DatasetAcceptor
+from services.dataset import DatasetStore
+from services.dispatcher import Dispatcher
+from services.lifecycle import MotionState
+from services.models import Motion, StageRun
+from services.settings import Settings
+from workers.artifacts import ArtifactStore
+from workers.pipeline import default_pipeline
+
+PROMPTS = [
+    ("sit down, then wave your left paw", {}),
+    ("turn around", {}),
+    ("moonwalk elegantly across a stage", {}),  # nothing the sim generator can play: rejected at generation
+]
+
+
+@pytest.mark.slow
+def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local, tmp_path):
+    from pipeline.prompts.proposal import parse_prompt
+
+    prompts = []
+    for text, _ in PROMPTS:
+        try:
+            details = parse_prompt(text).details()
+        except ValueError:
+            details = {}
+        prompts.append(records.PromptIn(text, details))
+    with db.session() as s:
+        batch, _ = records.create_batch(s, prompts, {"stages": QUICK_STAGES, "seed": 1, "gates": {}})
+        batch_id = batch.id
+    artifacts = ArtifactStore(str(tmp_path / "artifacts"))
+    dataset = DatasetStore(tmp_path / "dataset")
+    settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)
+    dispatcher = Dispatcher(db, default_pipeline(), artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
+    assert dispatcher.run(batch_id, timeout_s=900)
+    dispatcher.stop()
+
+    with db.session() as s:
+        motions = s.query(Motion).filter_by(batch_id=batch_id).order_by(Motion.id).all()
+        states = [m.state for m in motions]
+        assert all(st in (MotionState.ACCEPTED, MotionState.REJECTED) for st in states), states
+        for m in motions:
+            if m.state == MotionState.REJECTED:
+                assert m.reason and m.end_stage, m.id
+        moonwalk = motions[2]
+        assert moonwalk.state == MotionState.REJECTED and moonwalk.end_stage == "generating"
+        assert "cannot play" in moonwalk.reason
+        accepted = {m.id for m in motions if m.state == MotionState.ACCEPTED}
+        assert accepted, "the playable prompts should make it through on these settings"
+        runs = s.query(StageRun).filter(StageRun.motion_id.in_(accepted)).all()
+        assert {r.stage for r in runs} == {spec.stage for spec in default_pipeline()}
+        assert all(r.metrics for r in runs)  # every decision kept its scores
+    dataset.refresh_index()
+    assert {int(p.stem[1:]) for p in (tmp_path / "dataset" / "motions").glob("*.npz")} == accepted

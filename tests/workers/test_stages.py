@@ -1,0 +1,72 @@
+"""Stage workers turn broken inputs into rejections with reasons, and report their scores."""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+import pytest
+
+from workers import stages
+from workers.pipeline import default_pipeline
+from workers.tracking import Track
+
+
+def test_a_missing_video_is_a_rejection_not_a_crash(context):
+    ctx = context("screening", inputs={"video": "m00000001/generating/1/video.mp4", "video_meta": "m1/x.json"})
+    result = stages.screen(ctx)
+    assert not result.passed and "missing" in result.reason
+
+
+def test_a_corrupt_video_is_rejected_by_screening_and_extraction(context, store, go2):
+    from pipeline.generation.video_io import VideoMeta
+
+    camera = go2.canonical_camera
+    meta = VideoMeta(24.0, camera.width, camera.height, 48, camera.to_dict(), 0, {"text": "x"}, "sim", "go2")
+    video = store.put_bytes("m00000001/generating/1/video.mp4", b"\x00\x00\x00\x18ftypmp42 truncated")
+    meta_key = store.put_bytes("m00000001/generating/1/video.json", json.dumps(meta.__dict__).encode())
+    inputs = {"video": video, "video_meta": meta_key}
+    screened = stages.screen(context("screening", inputs=inputs))
+    assert not screened.passed and "unreadable video" in screened.reason
+    extracted = stages.Extract()(context("extracting", inputs=inputs, fit_iterations=5, contact_iterations=2))
+    assert not extracted.passed and "unreadable video" in extracted.reason
+
+
+def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, go2):
+    states = np.repeat(go2.default_state()[None], 24, axis=0)
+    err = np.full(24, 6.0)
+    path = store.path("m00000001/extracting/1/fit.npz")
+    store.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
+    np.savez(path, frame_states=states, reprojection_px=err, fps=24.0)
+    inputs = {"fit": "m00000001/extracting/1/fit.npz"}
+    assert stages.geometric(context("geometric_gate", inputs=inputs)).passed
+    strict = stages.geometric(context("geometric_gate", inputs=inputs, gates={"reprojection_mean_max_px": 5.0}))
+    assert not strict.passed and "6.0 px ≥ 5 px" in strict.reason
+    assert strict.metrics["reprojection_mean_px"] == 6.0
+
+
+def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
+    track = Track()
+    settings = {"envs": 2, "iterations": 1, "eval_interval": 1, "pack": 2, "pack_wait_s": 30.0, "device": "cpu"}
+    contexts = [context("tracking", i, {"motion": motion_key(i)}, **settings) for i in (1, 2)]
+    results: dict[int, object] = {}
+    threads = [threading.Thread(target=lambda c=c: results.__setitem__(c.motion_id, track(c))) for c in contexts]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    assert track.batches == 1 and set(results) == {1, 2}
+    for motion_id, result in results.items():
+        assert result.passed and result.metrics["packed"] == 2 and result.metrics["success"] == 1.0
+        assert result.outputs["policy_onnx"] == f"m{motion_id:08d}/tracking/1/policy.onnx"
+
+
+def test_stage_resources_are_settings():
+    specs = {s.stage: s for s in default_pipeline({"tracking": {"num_gpus": 1, "max_concurrency": 8}})}
+    assert specs["tracking"].num_gpus == 1 and specs["tracking"].max_concurrency == 8
+    assert [s.stage for s in default_pipeline()] == list(specs)
+    with pytest.raises(ValueError, match="unknown stages"):
+        default_pipeline({"rendering": {"num_cpus": 1}})
+    with pytest.raises(ValueError, match="unknown resource fields"):
+        default_pipeline({"tracking": {"gpus": 1}})
