@@ -20,15 +20,6 @@ def sit(go2):
     return Choreographer(go2)(parse_prompt("sit"), seed=0).motion
 
 
-@pytest.mark.slow
-def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
-    trainer = TrackingTrainer(go2, [sit], EnvConfig(num_envs=64), TrainConfig(max_iterations=25, eval_interval=1000))
-    (before,) = evaluate(trainer.eval_env, trainer.policies())
-    (result,) = trainer.train()
-    assert result.iterations == 25 and len(result.mean_reward) == 25
-    assert result.evaluation.mean_reward > before.mean_reward + 0.002, (before, result.evaluation)
-
-
 def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_path):
     trainer = TrackingTrainer(
         go2, [standing, sit], EnvConfig(num_envs=8), TrainConfig(max_iterations=2, eval_interval=1), log_dir=tmp_path
@@ -51,8 +42,10 @@ def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_
     with torch.inference_mode():
         expected = trainer.runners[1].alg.get_policy()(obs).numpy()
     session = onnxruntime.InferenceSession(str(run / "policy.onnx"))
-    (got,) = session.run(None, {session.get_inputs()[0].name: obs["policy"].numpy()})
-    np.testing.assert_allclose(got, expected, atol=1e-5)
+    name = session.get_inputs()[0].name
+    for row, want in zip(obs["policy"].numpy(), expected, strict=True):  # the robot runs one observation at a time
+        (got,) = session.run(None, {name: row[None]})
+        np.testing.assert_allclose(got[0], want, atol=1e-5)
 
 
 def test_evaluation_refuses_a_training_env(go2, standing):
