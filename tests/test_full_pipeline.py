@@ -59,5 +59,7 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         runs = s.query(StageRun).filter(StageRun.motion_id.in_(accepted)).all()
         assert {r.stage for r in runs} == {spec.stage for spec in default_pipeline()}
         assert all(r.metrics for r in runs)  # every decision kept its scores
+        semantic = [r for r in runs if r.stage == "semantic_gate"]
+        assert semantic and all("similarity" in r.reason for r in semantic)  # ... and says why it passed
     dataset.refresh_index()
     assert {int(p.stem[1:]) for p in (tmp_path / "dataset" / "motions").glob("*.npz")} == accepted

@@ -86,9 +86,7 @@ def screen(ctx: StageContext) -> StageResult:
             client = ChatClient(vlm["base_url"], vlm["model"], vlm.get("api_key", ""))
             screeners.append(VLMJudge(client, min_score=float(vlm.get("min_score", 6.0))))
         decision = screen_video(io_.robot, video, meta, screeners)
-        return StageResult(
-            passed=decision.passed, metrics=decision.scores, reason=None if decision.passed else decision.reason
-        )
+        return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
 
 
 class Extract:
@@ -180,9 +178,7 @@ class SemanticGate:
                 threshold=gates.get("semantic_min_similarity"),
                 stride=int(gates.get("semantic_frame_stride", 4)),
             )
-        return StageResult(
-            passed=decision.passed, metrics=decision.scores, reason=None if decision.passed else decision.reason
-        )
+        return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
 
 
 def geometric(ctx: StageContext) -> StageResult:
@@ -200,4 +196,4 @@ def geometric(ctx: StageContext) -> StageResult:
             float(gates.get("reprojection_frame_max_px", 100.0)),
         )
     metrics = {k: (v if np.isfinite(v) else None) for k, v in decision.scores.items()}  # JSON has no inf
-    return StageResult(passed=decision.passed, metrics=metrics, reason=None if decision.passed else decision.reason)
+    return StageResult(passed=decision.passed, metrics=metrics, reason=decision.reason or None)

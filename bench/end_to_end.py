@@ -1,0 +1,65 @@
+"""End-to-end throughput of the whole pipeline on the embedded defaults (`unimo run`), and where the
+time goes: motions per hour (wall clock) and each stage's share of the summed stage-run time.
+
+    .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from sqlalchemy import create_engine, text
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--prompts", type=int, default=4)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    unimo = str(Path(sys.executable).with_name("unimo"))
+    with tempfile.TemporaryDirectory() as home:
+        env = {**os.environ, "UNIMO_HOME": home}
+        cmd = [unimo, "run", "--prompts", str(args.prompts)] + (["--quick"] if args.quick else [])
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        engine = create_engine(f"sqlite:///{home}/unimo.db")
+        with engine.connect() as conn:
+            runs = conn.execute(text("SELECT stage, started_at, finished_at FROM stage_runs")).all()
+            states = dict(conn.execute(text("SELECT state, count(*) FROM motions GROUP BY state")).all())
+        engine.dispose()
+    busy: dict[str, float] = defaultdict(float)
+    for stage, started, finished in runs:
+        if started and finished:
+            busy[stage] += (_t(finished) - _t(started)).total_seconds()
+    total = sum(busy.values())
+    motions = sum(states.values())
+    settings = "quick" if args.quick else "default"
+    print(f"machine {platform.node()} ({os.cpu_count()} CPUs), commit {commit}, {settings} settings")
+
+    print(f"{motions} motions ({states}) in {wall:.0f} s wall: {3600 * motions / wall:.0f} motions/hour")
+    for stage, seconds in sorted(busy.items(), key=lambda kv: -kv[1]):
+        print(f"  {stage:15s} {seconds:7.1f} s  {100 * seconds / total:5.1f} %")
+    if args.json:
+        args.json.write_text(json.dumps({"wall_s": wall, "states": states, "stage_seconds": busy}, indent=2))
+
+
+def _t(value):
+    from datetime import datetime
+
+    return value if isinstance(value, datetime) else datetime.fromisoformat(str(value))
+
+
+if __name__ == "__main__":
+    main()
