@@ -95,6 +95,12 @@ def status(
             g["stage"], *(str(g[k]) for k in ("entered", "passed", "rejected", "failed", "in_progress")), rate
         )
     console.print(funnel if stats["funnel"] else "no stage has run yet")
+    reasons = [(stage, why, n) for stage, kinds in stats["rejection_reasons"].items() for why, n in kinds.items()]
+    if reasons:
+        why = Table("stage", "why", "motions", title="Why the others did not pass")
+        for stage, text, n in sorted(reasons, key=lambda r: -r[2]):
+            why.add_row(stage, text, str(n))
+        console.print(why)
     states = ", ".join(f"{k} {v}" for k, v in stats["states"].items() if v)
     console.print(f"states: {states or 'no motions'}")
     if not batch_id and batches["items"]:

@@ -47,7 +47,8 @@ def test_the_database_away_for_seconds_loses_nothing(db, ray_local, stores, requ
         dispatcher.stop()
         outage.join()
     assert len(_assert_consistent(db, stores[1], batch_id)) == 24
-    assert "database_unavailable" in capfd.readouterr().out  # the outage did hit the dispatcher
+    logs = capfd.readouterr()
+    assert "database_unavailable" in logs.out + logs.err  # the outage did hit the dispatcher
 
 
 def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
