@@ -96,6 +96,7 @@ class Dispatcher:
             return 0
 
     def _step(self, wait_s: float | None) -> int:
+        self._record_unrecorded()  # results that came in while the database was away, first
         now = time.monotonic()
         if now - self._last_reconcile >= self.settings.reconcile_s:
             self.reconcile()
