@@ -7,14 +7,14 @@ unexpected error is raised, so that the dispatcher retries the try and finally f
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 import numpy as np
 
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
 from pipeline.gates.geometric import geometric_gate
-from pipeline.gates.screening import BuiltinScreener, screen_video
+from pipeline.gates.screening import BuiltinScreener, ScreenSettings, screen_video
 from pipeline.gates.semantic import semantic_gate
 from pipeline.generation.backend import SimGenerator
 from pipeline.generation.choreography import ChoreographyError
@@ -77,7 +77,9 @@ def screen(ctx: StageContext) -> StageResult:
             video, meta = io_.fetch("video"), io_.fetch("video_meta")
         except ArtifactError as exc:
             return StageResult(passed=False, reason=str(exc))
-        screeners = [BuiltinScreener()]
+        # The batch may tune the built-in checks: any ScreenSettings field in this stage's settings.
+        names = {f.name for f in fields(ScreenSettings)}
+        screeners = [BuiltinScreener(ScreenSettings(**{k: v for k, v in ctx.settings.items() if k in names}))]
         vlm = ctx.settings.get("vlm")
         if vlm:
             from pipeline.chat import ChatClient

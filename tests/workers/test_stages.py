@@ -70,3 +70,19 @@ def test_stage_resources_are_settings():
         default_pipeline({"rendering": {"num_cpus": 1}})
     with pytest.raises(ValueError, match="unknown resource fields"):
         default_pipeline({"tracking": {"gpus": 1}})
+
+
+def test_a_batch_can_tune_the_screening_checks(context, store, go2, tmp_path):
+    from pipeline.generation.backend import film
+    from pipeline.motion import Motion
+
+    states = np.repeat(go2.default_state()[None], 12, axis=0)  # a robot that does not move at all
+    made = film(go2, Motion(states, 24.0), go2.canonical_camera, tmp_path / "clip")
+    inputs = {
+        "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
+        "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),
+    }
+    strict = stages.screen(context("screening", inputs=inputs))
+    assert not strict.passed and "no motion" in strict.reason
+    lenient = stages.screen(context("screening", inputs=inputs, min_motion_share=0.0))
+    assert lenient.passed, lenient.reason
