@@ -20,6 +20,21 @@ def sit(go2):
     return Choreographer(go2)(parse_prompt("sit"), seed=0).motion
 
 
+@pytest.mark.slow
+def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
+    """With the paper's terminations the Go2 never falls, so on a CPU budget the reward barely tells good
+    from bad tracking (bench/README.md). Strict terminations (4 cm of anchor or foot height, 0.05 of
+    gravity) make survival the signal, and 15 iterations of 32 envs already track better."""
+    strict = EnvConfig(num_envs=32, anchor_height_limit=0.04, gravity_limit=0.05, end_effector_height_limit=0.04)
+    trainer = TrackingTrainer(go2, [sit], strict, TrainConfig(max_iterations=15, eval_interval=1000))
+    (before,) = evaluate(trainer.eval_env, trainer.policies())
+    (result,) = trainer.train()
+    after = result.evaluation
+    assert result.iterations == 15 and len(result.mean_reward) == 15
+    assert after.mean_reward > before.mean_reward + 0.002, (before, after)
+    assert after.mbpe_mm < before.mbpe_mm, (before, after)
+
+
 def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_path):
     trainer = TrackingTrainer(
         go2, [standing, sit], EnvConfig(num_envs=8), TrainConfig(max_iterations=2, eval_interval=1), log_dir=tmp_path
