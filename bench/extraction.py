@@ -62,6 +62,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, required=True)
     parser.add_argument("--clips", type=int, default=4)
+    parser.add_argument("--mocap-clips", type=int, default=None, help="how many mocap clips (default: all)")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
@@ -93,9 +94,7 @@ def main() -> None:
                     **errors(result.fit.frame_states, truth.states),
                 }
             )
-        for path in sorted(MOCAP.glob("*.txt")):
-            if path.name == "LICENSE.txt":
-                continue
+        for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
             clip = resample(read_ai4animation(path), 24.0)
             motion, lead = with_lead_in(robot, clip)
             out = Path(tmp) / path.stem

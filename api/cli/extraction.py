@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -57,16 +58,20 @@ def train_command(
     batch: Annotated[int, typer.Option()] = 32,
     device: Annotated[str, typer.Option(help="cpu or cuda")] = "cpu",
     resume: Annotated[bool, typer.Option(help="Continue from latest.pt if present")] = True,
+    small: Annotated[bool, typer.Option(help="Half-width backbone (the CPU recipe: use with 128-px crops)")] = False,
 ) -> None:
-    """Train the heatmap keypoint model; checkpoints record the landmark set and crop size."""
+    """Train the heatmap keypoint model; checkpoints record the landmark set, crop size and architecture."""
     dataset = KeypointDataset(data)
+    config = ModelConfig(landmarks=len(dataset.info["landmarks"]), crop=dataset.info["crop"])
+    if small:
+        config = replace(config, widths=tuple(w // 2 for w in config.widths), head=config.head // 2)
     with progress_bar() as progress:
         task = progress.add_task("training", total=steps, note="")
         final = train(
             dataset,
             out,
             TrainSettings(steps=steps, batch=batch, device=device),
-            ModelConfig(landmarks=len(dataset.info["landmarks"]), crop=dataset.info["crop"]),
+            config,
             resume,
             progress=lambda step, total, loss: progress.update(task, completed=step, note=f"loss {loss:.3f}"),
         )

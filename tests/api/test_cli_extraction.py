@@ -19,9 +19,13 @@ def test_data_train_and_extract(tmp_path):
     )
     assert json.loads((data / "info.json").read_text())["count"] == 16
     result = runner.invoke(
-        app, ["keypoints", "train", "--data", str(data), "-o", str(model), "--steps", "4", "--batch", "8"]
+        app, ["keypoints", "train", "--data", str(data), "-o", str(model), "--steps", "4", "--batch", "8", "--small"]
     )
     assert result.exit_code == 0, result.output
+    import torch
+
+    config = torch.load(model / "keypoints.pt", weights_only=False)["config"]
+    assert tuple(config["widths"]) == (16, 32, 64, 128) and config["crop"] == 128  # the CPU recipe's architecture
     assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
     out = tmp_path / "motion.npz"
     result = runner.invoke(
