@@ -76,41 +76,33 @@ def main() -> None:
     detector = KeypointDetector(args.model, device=args.device)
     settings = FitSettings(device=args.device)
     rows = []
+
+    def measure(name: str, made, truth: np.ndarray, skip: int) -> dict:
+        """Extract one clip and compare it with its truth, leaving out the first `skip` frames."""
+        t0 = time.perf_counter()
+        result = extract(robot, detector, made.video, made.meta, settings)
+        return {
+            "clip": name,
+            "frames": len(truth),
+            "seconds": time.perf_counter() - t0,
+            "mean_px": result.fit.mean_px,
+            "max_px": result.fit.max_px,
+            **errors(result.fit.frame_states[skip:], truth[skip:]),
+        }
+
     with tempfile.TemporaryDirectory() as tmp:
         generator = SimGenerator(robot)
         for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
             out = Path(tmp) / f"gen{i}"
             made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, out)
             (truth,) = read_motions(made.truth)
-            t0 = time.perf_counter()
-            result = extract(robot, detector, made.video, made.meta, settings)
-            rows.append(
-                {
-                    "clip": f"sim: {proposal.text[:48]}",
-                    "frames": truth.num_frames,
-                    "seconds": time.perf_counter() - t0,
-                    "mean_px": result.fit.mean_px,
-                    "max_px": result.fit.max_px,
-                    **errors(result.fit.frame_states, truth.states),
-                }
-            )
+            rows.append(measure(f"sim: {proposal.text[:48]}", made, truth.states, 0))
         for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
             clip = resample(read_ai4animation(path), 24.0)
             motion, lead = with_lead_in(robot, clip)
             out = Path(tmp) / path.stem
             made = film(robot, motion, robot.canonical_camera, out)
-            t0 = time.perf_counter()
-            result = extract(robot, detector, made.video, made.meta, settings)
-            rows.append(
-                {
-                    "clip": f"mocap: {path.stem}",
-                    "frames": motion.num_frames,
-                    "seconds": time.perf_counter() - t0,
-                    "mean_px": result.fit.mean_px,
-                    "max_px": result.fit.max_px,
-                    **errors(result.fit.frame_states[lead:], motion.states[lead:]),
-                }
-            )
+            rows.append(measure(f"mocap: {path.stem}", made, motion.states, lead))
     keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "seconds"]
     print(f"{'clip':52s} {'T':>4s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:

@@ -19,6 +19,8 @@ import cv2
 import numpy as np
 import torch
 
+from pipeline.local_weights import load_local
+
 
 class ImageEmbedder(Protocol):
     name: str
@@ -83,15 +85,7 @@ class ClipEmbedder:
     STD = (0.26862954, 0.26130258, 0.27577711)
 
     def __init__(self, weights: str | Path | torch.nn.Module, device: str = "cpu", batch_size: int = 32):
-        if isinstance(weights, torch.nn.Module):
-            self.model = weights
-        else:
-            from transformers import CLIPVisionModelWithProjection
-
-            if not Path(weights).is_dir():
-                raise FileNotFoundError(f"no CLIP weights at {weights} (a local directory; nothing is downloaded)")
-            self.model = CLIPVisionModelWithProjection.from_pretrained(str(weights), local_files_only=True)
-        self.model = self.model.to(device).eval()
+        self.model = load_local(weights, "CLIPVisionModelWithProjection", "CLIP").to(device).eval()
         self.device, self.batch_size = device, batch_size
         self.size = int(self.model.config.image_size)
 

@@ -12,6 +12,8 @@ from typing import Protocol
 
 import torch
 
+from pipeline.local_weights import load_local
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -25,14 +27,7 @@ class ImageEncoder(Protocol):
 class Dinov2Encoder(torch.nn.Module):
     def __init__(self, weights: str | Path | torch.nn.Module, image_size: int | None = None):
         super().__init__()
-        if isinstance(weights, torch.nn.Module):
-            self.model = weights
-        else:
-            from transformers import Dinov2Model
-
-            if not Path(weights).is_dir():
-                raise FileNotFoundError(f"no DINOv2 weights at {weights} (a local directory; nothing is downloaded)")
-            self.model = Dinov2Model.from_pretrained(str(weights), local_files_only=True)
+        self.model = load_local(weights, "Dinov2Model", "DINOv2")
         self.model.eval().requires_grad_(False)  # frozen: only what feeds it learns
         self.image_size = image_size or int(self.model.config.image_size)
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN)[:, None, None], persistent=False)
