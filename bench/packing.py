@@ -52,7 +52,9 @@ def main() -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=repo)
     card = torch.cuda.get_device_name() if device == "cuda" else "cpu"
     print(f"{card}, torch {torch.__version__}, commit {commit.stdout.strip()}")
-    ray.init(num_gpus=1 if device == "cuda" else 0, runtime_env={"env_vars": {"PYTHONPATH": repo}})
+    # The actors must see the same packages as this driver (on the GPU machine they come via PYTHONPATH).
+    path = os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH", "")) if p)
+    ray.init(num_gpus=1 if device == "cuda" else 0, runtime_env={"env_vars": {"PYTHONPATH": path}})
     steps_per_iteration = 24
     for n in args.actors:
         share = 1.0 / n if device == "cuda" else 0
@@ -63,12 +65,13 @@ def main() -> None:
             for i, a in enumerate(actors)
         ]
         t0 = time.perf_counter()
-        ray.get(jobs)
+        train_s = max(ray.get(jobs))
         wall = time.perf_counter() - t0
         motions = n * m
         env_steps = motions * args.envs * steps_per_iteration * args.iterations
         print(
-            f"{n} actor(s) × {m} motions × {args.envs} envs: {wall:.0f} s, {env_steps / wall:,.0f} env-steps/s, "
+            f"{n} actor(s) × {m} motions × {args.envs} envs: {wall:.0f} s wall ({train_s:.0f} s training, the rest "
+            f"start-up), {env_steps / train_s:,.0f} env-steps/s while training, "
             f"{3600 * motions / wall:.1f} motions/hour at {args.iterations} iterations each"
         )
         for a in actors:

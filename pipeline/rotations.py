@@ -158,15 +158,22 @@ def slerp(a: Tensor, b: Tensor, t: Tensor) -> Tensor:
     return normalize(multiply(a, exp(delta * t.unsqueeze(-1))))
 
 
+def body_x_axis(q: Tensor) -> Tensor:
+    """The body x axis in the world, (..., 3): the first column of the rotation matrix, in closed form
+    (no constant tensor to copy to the device, which would synchronise a GPU loop)."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], dim=-1)
+
+
 def yaw(q: Tensor) -> Tensor:
     """Heading angle (rad) of the body x axis projected on the ground plane."""
-    forward = rotate(q, torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., 1:]))
+    forward = body_x_axis(q)
     return torch.atan2(forward[..., 1], forward[..., 0])
 
 
 def pitch(q: Tensor) -> Tensor:
     """Nose-down positive pitch (rad) of the body x axis relative to the ground plane."""
-    forward = rotate(q, torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., 1:]))
+    forward = body_x_axis(q)
     return torch.asin((-forward[..., 2]).clamp(-1.0, 1.0))
 
 

@@ -8,6 +8,7 @@ captured as one CUDA graph) and on warp's CPU device.
 from __future__ import annotations
 
 import contextlib
+import warnings
 
 import mujoco
 import numpy as np
@@ -119,11 +120,23 @@ class TrackingSim:
                 return
             if self._graph is None:
                 self.mjw.step(self.model, self.data)  # compile and warm up outside the capture
-                with wp.ScopedCapture() as capture:
-                    for _ in range(self.decimation):
-                        self.mjw.step(self.model, self.data)
-                self._graph = capture.graph
-            wp.capture_launch(self._graph)
+                # CUDA cannot capture on torch's (legacy) default stream: capture on a side stream once,
+                # then launch the graph on torch's stream, in order with the tensor writes around it.
+                side = wp.Stream(self.wp_device)
+                side.wait_stream(wp.get_stream(self.wp_device))
+                try:
+                    with wp.ScopedStream(side), wp.ScopedCapture(stream=side) as capture:
+                        for _ in range(self.decimation):
+                            self.mjw.step(self.model, self.data)
+                    self._graph = capture.graph
+                except RuntimeError as exc:  # still correct without the graph, only slower
+                    warnings.warn(f"CUDA graph capture failed ({exc}); stepping without", RuntimeWarning, stacklevel=2)
+                    self._graph = False
+            if self._graph:
+                wp.capture_launch(self._graph)
+            else:
+                for _ in range(self.decimation):
+                    self.mjw.step(self.model, self.data)
 
     # --- views ------------------------------------------------------------------------------------
     def joint_pos(self) -> torch.Tensor:
