@@ -89,3 +89,26 @@ def ray_local():
         )
     yield ray
     ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def tiny_wan22(tmp_path_factory) -> Path:
+    """A Wan2.2-I2V-A14B-shaped diffusers folder with tiny random weights."""
+    from tests.tiny_models import save_tiny_wan22
+
+    return save_tiny_wan22(tmp_path_factory.mktemp("models") / "wan22")
+
+
+@pytest.fixture(scope="session")
+def tiny_dinov2(tmp_path_factory) -> Path:
+    from tests.tiny_models import save_tiny_dinov2
+
+    return save_tiny_dinov2(tmp_path_factory.mktemp("models") / "dinov2")
+
+
+@pytest.fixture(scope="session")
+def tiny_finetune_set(tmp_path_factory) -> Path:
+    """Three short 32×32 clips with prompts, in the fine-tuning set's layout."""
+    from tests.tiny_models import write_tiny_finetune_set
+
+    return write_tiny_finetune_set(tmp_path_factory.mktemp("finetune_set"))

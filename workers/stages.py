@@ -42,19 +42,39 @@ def _gates(ctx: StageContext) -> dict[str, Any]:
 
 
 class Generate:
-    """Prompt → video through the `sim` generator (Wan2.2 plugs in as another VideoGenerator)."""
+    """Prompt → video through the batch's generator: ``sim`` (default) or ``wan22`` (settings ``generator:
+    wan22`` and ``wan: {weights, lora, ...}``, any ``WanSettings`` field); one model per actor, loaded once."""
 
     def __init__(self) -> None:
-        self.generators: dict[str, SimGenerator] = {}
+        self.generators: dict[tuple, Any] = {}
+
+    def _generator(self, robot, settings: dict[str, Any]):
+        name = settings.get("generator", "sim")
+        if name == "sim":
+            key: tuple = ("sim", robot.description.name)
+            make = lambda: SimGenerator(robot)  # noqa: E731
+        elif name == "wan22":
+            from pipeline.generation.wan import WanGenerator, WanSettings
+
+            wan = WanSettings(**settings.get("wan", {}))
+            key = ("wan22", robot.description.name, wan)
+            make = lambda: WanGenerator(robot, wan)  # noqa: E731
+        else:
+            raise ValueError(f"unknown generator {name!r}: use sim or wan22")
+        if key not in self.generators:
+            self.generators[key] = make()
+        return self.generators[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
         with StageIO(ctx) as io_:
             robot = io_.robot
-            generator = self.generators.setdefault(robot.description.name, SimGenerator(robot))
+            generator = self._generator(robot, ctx.settings)
             try:
                 proposal = Proposal.from_details(ctx.prompt, ctx.prompt_details)
             except ProposalError as exc:
-                return StageResult(passed=False, reason=f"the sim generator cannot play this prompt: {exc}")
+                return StageResult(
+                    passed=False, reason=f"the {generator.name} generator cannot play this prompt: {exc}"
+                )
             seed = int(ctx.settings.get("seed", 0)) * 1_000_003 + ctx.motion_id
             try:
                 made = generator.generate(proposal, None, _camera(robot, ctx.settings), seed, io_.scratch / "out")

@@ -62,6 +62,24 @@ def test_reads_can_require_keys(client, services, auth):
         ({"prompts": ["x" * 201]}, "at most 200 characters"),
         ({"prompts": ["ok"], "settings": {"gates": {"semantic_threshold": 0.8}}}, "semantic_threshold"),
         ({"prompts": ["ok"], "settings": {"stages": {"dancing": {}}}}, "unknown stages"),
+        ({"prompts": ["ok"], "settings": {"stages": {"generating": {"generator": "sora"}}}}, "sim or wan22"),
+        ({"prompts": ["ok"], "settings": {"stages": {"generating": {"generator": "wan22"}}}}, "needs at least"),
+        (
+            {
+                "prompts": ["ok"],
+                "settings": {
+                    "stages": {"generating": {"generator": "wan22", "wan": {"weights": "w", "num_frames": 80}}}
+                },
+            },
+            "4k + 1",
+        ),
+        (
+            {
+                "prompts": ["ok"],
+                "settings": {"stages": {"generating": {"generator": "wan22", "wan": {"weights": "w", "fp8": True}}}},
+            },
+            "unknown fields",
+        ),
         ({"prompts": ["ok"], "colour": "red"}, "colour"),
         ({"prompts": ["ok"], "candidates_per_prompt": 0}, "candidates_per_prompt"),
         ({"propose": 5}, "no prompt proposer"),

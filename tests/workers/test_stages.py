@@ -86,3 +86,18 @@ def test_a_batch_can_tune_the_screening_checks(context, store, go2, tmp_path):
     assert not strict.passed and "no motion" in strict.reason
     lenient = stages.screen(context("screening", inputs=inputs, min_motion_share=0.0))
     assert lenient.passed, lenient.reason
+
+
+def test_the_generation_stage_runs_wan22_when_the_batch_says_so(context, store, tiny_wan22, tmp_path):
+    from pipeline.generation.video_io import VideoMeta, read_clip
+
+    wan = {"weights": str(tiny_wan22), "width": 32, "height": 16, "num_frames": 9, "steps": 2,
+           "max_sequence_length": 16, "dtype": "float32", "device": "cpu"}  # fmt: skip
+    generate = stages.Generate()
+    result = generate(context("generating", generator="wan22", wan=wan))
+    assert result.passed and set(result.outputs) == {"video", "video_meta", "reference"}  # no truth from a video model
+    meta = VideoMeta.read(store.get_file(result.outputs["video_meta"], str(tmp_path / "video.json")))
+    video = store.get_file(result.outputs["video"], str(tmp_path / "video.mp4"))
+    assert meta.generator == "wan22" and read_clip(video, meta).shape == (9, 16, 32, 3)
+    generate(context("generating", 2, generator="wan22", wan=wan))
+    assert len(generate.generators) == 1  # one model per actor, loaded once
