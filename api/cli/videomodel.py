@@ -28,6 +28,10 @@ def finetune_wan22(
     rank: Annotated[int, typer.Option(help="LoRA rank")] = 32,
     ic_weight: Annotated[float, typer.Option(help="λ of the IC term")] = 0.5,
     ic_frames: Annotated[int, typer.Option(help="Decoded frames the IC term looks at")] = 8,
+    ic_latent_frames: Annotated[
+        int | None, typer.Option(help="Decode only the first k latent frames for the IC term (memory)")
+    ] = None,
+    caption_dropout: Annotated[float, typer.Option(help="Share of steps on the empty prompt")] = 0.0,
     margin: Annotated[float | None, typer.Option(help="IC margin (default: calibrated)")] = None,
     baseline_videos: Annotated[Path | None, typer.Option(help="Calibrate the margin on these generations")] = None,
     bank: Annotated[Path | None, typer.Option(help="A bank.pt to use instead of building one")] = None,
@@ -55,7 +59,9 @@ def finetune_wan22(
         raise typer.BadParameter(f"must be 4k + 1, got {frames}", param_hint="--frames")
     cfg = FinetuneConfig(
         steps=steps, learning_rate=learning_rate, rank=rank, num_frames=frames, width=width, height=height,
-        step=StepSettings(ic_weight=ic_weight, ic_frames=ic_frames), bank_size=bank_size, margin=margin,
+        step=StepSettings(ic_weight=ic_weight, ic_frames=ic_frames, ic_latent_frames=ic_latent_frames,
+                          caption_dropout=caption_dropout),
+        bank_size=bank_size, margin=margin,
         checkpoint_every=checkpoint_every, dtype=dtype, mixed_precision=mixed_precision,
         max_sequence_length=max_sequence_length, seed=seed,
     )  # fmt: skip

@@ -16,7 +16,8 @@ runner = CliRunner()
 def _finetune(data, weights, dinov2, out, *extra):
     args = ["finetune", "wan22", "--data", str(data), "--weights", str(weights), "--dinov2", str(dinov2),
             "-o", str(out), "--steps", "2", "--frames", "9", "--width", "16", "--height", "16", "--rank", "4",
-            "--dtype", "float32", "--max-sequence-length", "16", "--checkpoint-every", "1", *extra]  # fmt: skip
+            "--dtype", "float32", "--max-sequence-length", "16", "--checkpoint-every", "1",
+            "--ic-latent-frames", "2", *extra]  # fmt: skip
     return runner.invoke(app, args)
 
 

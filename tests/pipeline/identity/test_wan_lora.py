@@ -70,3 +70,12 @@ def test_a_few_steps_lower_the_loss_on_a_tiny_set(setup):
         optimizer.zero_grad()
     after = held_out_loss()
     assert after < 0.9 * before  # 1.80 → 1.51 when written
+
+
+def test_the_ic_term_can_decode_only_the_first_latent_frames(setup):
+    pipe, _, step, video, _ = setup
+    z0, condition = step.encode(video[:1])
+    assert z0.shape == (1, 16, 3, 2, 2) and condition.shape == (1, 20, 3, 2, 2)  # 9 frames → 3 latents; mask + image
+    assert step.decode(z0).shape[2] == 9
+    short = LowNoiseStep(pipe, step.encoder, step.bank, StepSettings(ic_latent_frames=2))
+    assert short.decode(z0).shape[2] == 5  # causal VAE: 2 latents → 4·(2 − 1) + 1 frames
