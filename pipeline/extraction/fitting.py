@@ -31,7 +31,9 @@ class FitSettings:
     contact_iterations: int = 150
     learning_rate: float = 0.02
     huber_px: float = 4.0  # robust reprojection: quadratic below, linear above
-    smooth_weight: float = 2e3  # on root and joint accelerations (per frame², units of rad or m)
+    # On root and joint accelerations (per frame², rad or m). 5e1, not more: mocap-speed motion was
+    # over-smoothed at 2e3 (MPJPE 4.6–9.5° → 3.1–5.7° on the in-view mocap renders, bench/README.md).
+    smooth_weight: float = 5e1
     limit_weight: float = 1e4
     floor_weight: float = 1e4
     contact_weight: float = 3e3
