@@ -139,15 +139,16 @@ class TrackingEnv:
     def _push(self) -> None:
         if not self.cfg.randomise:
             return
+        # Masked rather than indexed: no host round trip (a GPU sync) to learn which envs are due.
         self.push_timer -= self.dt
-        due = torch.nonzero(self.push_timer <= 0).squeeze(1)
-        if len(due) == 0:
-            return
-        kick = (torch.rand(len(due), 2, device=self.device, generator=self.generator) * 2 - 1) * self.cfg.push_velocity
+        due = (self.push_timer <= 0).unsqueeze(1)
+        g, n = self.generator, self.num_envs
+        kick = (torch.rand(n, 2, device=self.device, generator=g) * 2 - 1) * self.cfg.push_velocity
         r = self.sim.root
-        self.sim.qvel[due, r : r + 2] += kick
+        self.sim.qvel[:, r : r + 2] += kick * due
         lo, hi = self.cfg.push_interval_s
-        self.push_timer[due] = lo + torch.rand(len(due), device=self.device, generator=self.generator) * (hi - lo)
+        fresh = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
+        self.push_timer = torch.where(due.squeeze(1), fresh, self.push_timer)
 
     # --- VecEnv -----------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:

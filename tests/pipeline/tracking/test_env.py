@@ -71,6 +71,25 @@ def test_training_resets_are_randomised_and_start_anywhere(go2, standing):
     assert friction.min() >= 0.3 and friction.max() <= 1.6 and friction.std() > 0.01
 
 
+def test_pushes_kick_only_the_envs_that_are_due_and_rearm_their_timers(go2, standing):
+    from dataclasses import replace
+
+    env = TrackingEnv(go2, [standing], replace(EnvConfig(num_envs=4), push_interval_s=(1.0, 2.0)), seed=1)
+    env.push_timer[:] = torch.tensor([0.01, 5.0, 0.01, 5.0])  # envs 0 and 2 are due this step
+    before = env.sim.qvel[:, :2].clone()
+    env._push()
+    kicked = (env.sim.qvel[:, :2] - before).norm(dim=1)
+    assert (kicked[[0, 2]] > 0).all() and (kicked[[1, 3]] == 0).all()
+    assert (kicked <= 0.5 * 2**0.5 + 1e-6).all()  # within push_velocity per axis
+    assert ((env.push_timer[[0, 2]] >= 1.0) & (env.push_timer[[0, 2]] <= 2.0)).all()
+    assert torch.allclose(env.push_timer[[1, 3]], torch.tensor([5.0 - env.dt] * 2))
+    calm = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    calm.push_timer[:] = 0.0
+    before = calm.sim.qvel.clone()
+    calm._push()
+    assert torch.equal(calm.sim.qvel, before)  # evaluation: no pushes
+
+
 def test_adaptive_sampling_starts_more_often_before_failures():
     sampler = AdaptiveSampler(torch.tensor([500]), frames_per_bin=50, uniform_share=0.1, decay=0.5)
     motion = torch.zeros(200, dtype=torch.long)
