@@ -91,15 +91,17 @@ class TrackingEnv:
 
     # --- resets ---------------------------------------------------------------------------------
     def reset_all(self) -> None:
-        self._reset(torch.arange(self.num_envs, device=self.device))
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
 
     def _reset(self, envs: torch.Tensor) -> None:
-        if len(envs) == 0:
-            return
-        cfg, g, n = self.cfg, self.generator, len(envs)
-        motion = self.motion_of[envs]
+        """Reset the envs where the (N,) mask ``envs`` is set. Masked, not indexed: new starts are drawn
+        for every env and kept where due, so the step never waits for the GPU to say which envs ended."""
+        cfg, g, n = self.cfg, self.generator, self.num_envs
+        mask, column = envs, envs.unsqueeze(1)
+        motion = self.motion_of
         frame = self.sampler.sample(motion, g) if cfg.randomise else torch.zeros_like(motion)
-        self.frame[envs] = frame
+        frame = torch.where(mask, frame, self.frame)
+        self.frame.copy_(frame)  # in place: runners hold views of the env's buffers
         idx = self.ref.index(motion, frame)
         state = self.ref.root_state[idx].clone()
         lin_vel = self.ref.body_lin_vel[idx, self.anchor].clone()
@@ -121,20 +123,22 @@ class TrackingEnv:
             )
             lin_vel += noise(n, 3, scale=cfg.reset_lin_vel)
             ang_vel_w += noise(n, 3, scale=cfg.reset_ang_vel)
-            self.sim.randomise_physics(envs, cfg.friction_range, cfg.base_mass_scale, g)
+            self.sim.randomise_physics(mask, cfg.friction_range, cfg.base_mass_scale, g)
             lo, hi = cfg.push_interval_s
-            self.push_timer[envs] = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
-        self.sim.set_state(envs, state, lin_vel, rot.rotate_inverse(state[:, 3:7], ang_vel_w), joint_vel)
-        self.episode_length_buf[envs] = 0
-        self.actions[envs] = 0.0
-        self.last_actions[envs] = 0.0
+            fresh = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
+            self.push_timer.copy_(torch.where(mask, fresh, self.push_timer))
+        self.sim.set_state(mask, state, lin_vel, rot.rotate_inverse(state[:, 3:7], ang_vel_w), joint_vel)
+        self.episode_length_buf.masked_fill_(mask, 0)
+        self.actions.masked_fill_(column, 0.0)
+        self.last_actions.masked_fill_(column, 0.0)
         self.sim.forward()
         pos, quat = self.sim.body_pos(), self.sim.body_quat()
         if self._prev_pos is None:
             self._prev_pos, self._prev_quat = pos.clone(), quat.clone()
         # Start from the reference's velocity, so that the first finite difference is not a jolt.
-        self._prev_pos[envs] = pos[envs] - self.ref.body_lin_vel[idx] * self.dt
-        self._prev_quat[envs] = quat[envs]
+        bodies = column.unsqueeze(2)
+        self._prev_pos = torch.where(bodies, pos - self.ref.body_lin_vel[idx] * self.dt, self._prev_pos)
+        self._prev_quat = torch.where(bodies, quat, self._prev_quat)
 
     def _push(self) -> None:
         if not self.cfg.randomise:
@@ -148,7 +152,7 @@ class TrackingEnv:
         self.sim.qvel[:, r : r + 2] += kick * due
         lo, hi = self.cfg.push_interval_s
         fresh = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
-        self.push_timer = torch.where(due.squeeze(1), fresh, self.push_timer)
+        self.push_timer.copy_(torch.where(due.squeeze(1), fresh, self.push_timer))
 
     # --- VecEnv -----------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
@@ -207,10 +211,8 @@ class TrackingEnv:
         self.last_metrics = self._metrics(robot, ref)
         self.last_terminated, self.last_time_out = terminated, time_out & ~terminated
         log = {k: v.mean() for k, v in self.last_terms.items()}
-        done_envs = torch.nonzero(dones).squeeze(1)
-        if len(done_envs):
-            self.sampler.record(self.motion_of[done_envs], self.frame[done_envs], terminated[done_envs])
-            self._reset(done_envs)
+        self.sampler.record(self.motion_of, self.frame, terminated, ended=dones)
+        self._reset(dones)
         self._push()
         obs = self._observations(self._robot_bodies(), self._ref_bodies())
         extras = {"time_outs": time_out & ~terminated, "log": log}

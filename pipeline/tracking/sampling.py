@@ -30,14 +30,15 @@ class AdaptiveSampler:
         self.uniform_share, self.decay = uniform_share, decay
         self.kernel = falloff ** torch.arange(lookahead, device=self.device, dtype=torch.float32)
 
-    def record(self, motion: torch.Tensor, frame: torch.Tensor, failed: torch.Tensor) -> None:
-        """Episodes of ``motion`` ending at ``frame``; ``failed`` marks terminations (not time-outs)."""
-        hits = torch.zeros_like(self.failures)
-        hits.index_put_((motion[failed], (frame[failed] // self.frames_per_bin).clamp(max=self.max_bins - 1)),
-                        torch.ones(int(failed.sum()), device=self.device), accumulate=True)  # fmt: skip
-        seen = torch.zeros_like(self.failures)
-        seen.index_put_((motion, (frame // self.frames_per_bin).clamp(max=self.max_bins - 1)),
-                        torch.ones(len(motion), device=self.device), accumulate=True)  # fmt: skip
+    def record(
+        self, motion: torch.Tensor, frame: torch.Tensor, failed: torch.Tensor, ended: torch.Tensor | None = None
+    ) -> None:
+        """Episodes of ``motion`` ending at ``frame``; ``failed`` marks terminations (not time-outs).
+        With ``ended``, only those entries count (a mask, so that no host round trip picks them out)."""
+        ended = torch.ones_like(failed) if ended is None else ended
+        at = (motion, (frame // self.frames_per_bin).clamp(max=self.max_bins - 1))
+        hits = torch.zeros_like(self.failures).index_put_(at, (failed & ended).float(), accumulate=True)
+        seen = torch.zeros_like(self.failures).index_put_(at, ended.float(), accumulate=True)
         rate = torch.where(seen > 0, hits / seen.clamp_min(1), self.failures)
         self.failures = torch.where(seen > 0, (1 - self.decay) * self.failures + self.decay * rate, self.failures)
 

@@ -90,14 +90,19 @@ class TrackingSim:
         root_ang_vel_body: torch.Tensor,
         joint_vel: torch.Tensor,
     ) -> None:
-        r = self.root
-        self.qpos[envs, r : r + 7] = states[:, :7]
-        self.qpos[envs.unsqueeze(1), self.qpos_adr] = states[:, 7:]
-        self.qvel[envs] = 0.0
-        self.qvel[envs, r : r + 3] = root_lin_vel
-        self.qvel[envs, r + 3 : r + 6] = root_ang_vel_body
-        self.qvel[envs.unsqueeze(1), self.dof_adr] = joint_vel
-        self.ctrl[envs.unsqueeze(1), self.ctrl_index] = states[:, 7:]
+        """Write the state of the worlds where the (N,) mask ``envs`` is set (all rows are given)."""
+        r, m = self.root, envs.unsqueeze(1)
+
+        def put(array: torch.Tensor, columns, values: torch.Tensor) -> None:
+            array[:, columns] = torch.where(m, values, array[:, columns])
+
+        put(self.qpos, slice(r, r + 7), states[:, :7])
+        put(self.qpos, self.qpos_adr, states[:, 7:])
+        put(self.qvel, slice(None), torch.zeros_like(self.qvel))
+        put(self.qvel, slice(r, r + 3), root_lin_vel)
+        put(self.qvel, slice(r + 3, r + 6), root_ang_vel_body)
+        put(self.qvel, self.dof_adr, joint_vel)
+        put(self.ctrl, self.ctrl_index, states[:, 7:])
 
     def forward(self) -> None:
         """Recompute positions after states were written (kinematics for all worlds)."""
@@ -178,9 +183,10 @@ class TrackingSim:
         base_mass: tuple[float, float],
         generator: torch.Generator,
     ) -> None:
-        n = len(envs)
+        """New friction and base mass for the worlds where the (N,) mask ``envs`` is set."""
+        n = self.num_envs
         scale = torch.empty(n, 1, device=self.device).uniform_(*friction, generator=generator)
-        self.geom_friction[envs, :, 0] = scale.expand(n, self.geom_friction.shape[1])
+        self.geom_friction[:, :, 0] = torch.where(envs.unsqueeze(1), scale, self.geom_friction[:, :, 0])
         base = int(self.robot.body_ids[self.robot.anchor_index])
         mass = torch.empty(n, device=self.device).uniform_(*base_mass, generator=generator)
-        self.body_mass[envs, base] = self.nominal_mass[0, base] * mass
+        self.body_mass[:, base] = torch.where(envs, self.nominal_mass[0, base] * mass, self.body_mass[:, base])

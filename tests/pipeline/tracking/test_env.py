@@ -62,6 +62,20 @@ def test_a_reference_the_robot_cannot_follow_terminates(go2, standing):
     assert not result.success and 20 < result.steps < len(flying) - 1
 
 
+def test_only_the_envs_that_end_are_reset(go2, standing):
+    high = standing.states.copy()
+    high[1:, 2] += 1.0  # from frame 1 on, a metre up: its env terminates on the first step
+    env = TrackingEnv(go2, [Motion(high, 50.0, name="high"), standing], EnvConfig(num_envs=2).evaluation(2))
+    env.frame[1] = 10  # the standing env is mid-episode
+    env.sim.qpos[1, 0] += 0.01
+    x_before = float(env.sim.qpos[1, 0])
+    _, _, dones, _ = env.step(torch.zeros(2, 12))
+    assert dones.tolist() == [True, False]
+    assert env.frame.tolist() == [0, 11] and env.episode_length_buf.tolist() == [0, 1]
+    assert abs(float(env.sim.qpos[1, 0]) - x_before) < 0.01  # kept its own state, not the reference's
+    assert abs(float(env.sim.qpos[0, 2]) - standing.states[0, 2]) < 1e-6  # restarted at frame 0
+
+
 def test_training_resets_are_randomised_and_start_anywhere(go2, standing):
     env = TrackingEnv(go2, [standing], EnvConfig(num_envs=8), seed=3)
     assert len(set(env.frame.tolist())) > 1
