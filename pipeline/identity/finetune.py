@@ -126,6 +126,10 @@ class Finetuner:
         clips = read_finetune_set(self.data_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         encoder = self.encoder.to(device)
+        kept = self.bank is None and bool(_checkpoints(self.out_dir)) and (self.out_dir / "bank.pt").is_file()
+        if kept:  # a resumed run keeps the bank its margin was set on
+            self.bank = load_bank(self.out_dir / "bank.pt")
+            log(f"appearance bank from {self.out_dir / 'bank.pt'} ({len(self.bank)} frames)")
 
         if self.bank is None:
             features = embed_pool(encoder, [c.video for c in clips], cfg.bank_stride, str(device))
@@ -135,7 +139,7 @@ class Finetuner:
                 f"N={r['n']}: coverage {100 * r['coverage']:.1f} %, mean sim {r['mean_similarity']:.3f}" for r in table
             )
             log(f"appearance bank: {len(self.bank)} of {len(features)} frames; " + ", ".join(rows))
-        elif accelerator.is_main_process:
+        elif accelerator.is_main_process and not kept:
             torch.save({"bank": self.bank}, self.out_dir / "bank.pt")
         bank = self.bank.to(device)
 

@@ -43,6 +43,7 @@ def test_a_run_writes_the_lora_the_bank_and_checkpoints_and_resumes_from_the_lat
     shutil.rmtree(out / "checkpoints" / "step-000004")
     resumed, logs = _run(tiny_wan22, tiny_dinov2, tiny_finetune_set, out, steps=6)
     assert any("resumed from step-000003" in line for line in logs)
+    assert any("appearance bank from" in line for line in logs)  # the bank the margin was set on
     assert [r["step"] for r in resumed.losses] == [4, 5, 6] and resumed.margin == pytest.approx(result.margin)
 
 
