@@ -50,19 +50,16 @@ class Generate:
 
     def _generator(self, robot, settings: dict[str, Any]):
         name = settings.get("generator", "sim")
-        if name == "sim":
-            key: tuple = ("sim", robot.description.name)
-            make = lambda: SimGenerator(robot)  # noqa: E731
-        elif name == "wan22":
+        if name not in ("sim", "wan22"):
+            raise ValueError(f"unknown generator {name!r}: use sim or wan22")
+        key: tuple = (name, robot.description.name)
+        if name == "wan22":
             from pipeline.generation.wan import WanGenerator, WanSettings
 
             wan = WanSettings(**settings.get("wan", {}))
-            key = ("wan22", robot.description.name, wan)
-            make = lambda: WanGenerator(robot, wan)  # noqa: E731
-        else:
-            raise ValueError(f"unknown generator {name!r}: use sim or wan22")
+            key += (wan,)
         if key not in self.generators:
-            self.generators[key] = make()
+            self.generators[key] = SimGenerator(robot) if name == "sim" else WanGenerator(robot, wan)
         return self.generators[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
