@@ -118,12 +118,10 @@ def film(
         count = write_mp4(frames(), out_dir / "video.mp4", motion.fps)
     truth = out_dir / "truth.npz"
     write_native(motion, truth, robot.description.joints)
-    meta = VideoMeta(
-        fps=motion.fps,
-        width=camera.width,
-        height=camera.height,
-        num_frames=count,
-        camera=camera.to_dict(),
+    meta = VideoMeta.filmed(
+        camera,
+        motion.fps,
+        count,
         seed=seed,
         prompt=prompt or {"text": motion.name},
         generator=generator,

@@ -63,12 +63,10 @@ def export_finetune_set(
             name = f"{i:05d}_view{v:02d}"
             with SceneRenderer(robot, camera, antialias=True) as renderer:
                 count = write_mp4(renderer.frames(motion.states), out_dir / "videos" / f"{name}.mp4", fps)
-            VideoMeta(
-                fps=fps,
-                width=camera.width,
-                height=camera.height,
-                num_frames=count,
-                camera=camera.to_dict(),
+            VideoMeta.filmed(
+                camera,
+                fps,
+                count,
                 seed=seed + i,
                 prompt=prompt_record(proposal),
                 generator="sim",

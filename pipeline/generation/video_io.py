@@ -35,6 +35,12 @@ class VideoMeta:
     robot: str
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @staticmethod
+    def filmed(camera: Camera, fps: float, num_frames: int, **rest: Any) -> VideoMeta:
+        """The metadata of a clip filmed by ``camera``: its resolution and model come from the camera."""
+        return VideoMeta(fps=fps, width=camera.width, height=camera.height, num_frames=num_frames,
+                         camera=camera.to_dict(), **rest)  # fmt: skip
+
     def camera_model(self) -> Camera:
         return Camera.from_dict(self.camera)
 

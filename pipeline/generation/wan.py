@@ -146,12 +146,10 @@ class WanGenerator:
         ).frames[0]
         video = (np.clip(frames, 0.0, 1.0) * 255).round().astype(np.uint8)
         count = write_mp4(video, out_dir / "video.mp4", s.fps)
-        meta = VideoMeta(
-            fps=s.fps,
-            width=s.width,
-            height=s.height,
-            num_frames=count,
-            camera=camera.to_dict(),
+        meta = VideoMeta.filmed(
+            camera,
+            s.fps,
+            count,
             seed=seed,
             prompt=prompt_record(proposal),
             generator=self.name,
