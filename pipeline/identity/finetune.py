@@ -26,11 +26,10 @@ import torch
 from pipeline.generation.wan import load_wan_pipeline, torch_dtype
 from pipeline.identity.bank import build_bank, greedy_cover_order, report
 from pipeline.identity.encoders import ImageEncoder
-from pipeline.identity.finetune_data import ClipDataset, pool_frames, read_finetune_set
+from pipeline.identity.finetune_data import ClipDataset, read_finetune_set
 from pipeline.identity.loss import calibrate_margin, nearest_bank_similarity
+from pipeline.identity.video_metrics import frame_features
 from pipeline.identity.wan_lora import LowNoiseStep, StepSettings, add_robot_lora
-
-LORA_FILE = "pytorch_lora_weights.safetensors"
 
 
 @dataclass(frozen=True)
@@ -70,8 +69,8 @@ ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 
 def embed_pool(encoder: ImageEncoder, videos: list[Path], stride: int, device: str) -> torch.Tensor:
-    with torch.no_grad():
-        return torch.cat([encoder(batch.to(device)).float().cpu() for batch in pool_frames(videos, stride)])
+    """Features of every ``stride``-th frame of the videos (the bank's pool)."""
+    return torch.from_numpy(frame_features(videos, encoder, stride, batch=64, device=device))
 
 
 def save_bank(path: Path | None, features: torch.Tensor, size: int, tau: float) -> tuple[torch.Tensor, list[dict]]:

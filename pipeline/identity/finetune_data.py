@@ -8,7 +8,6 @@ window holds its last frame (the robot staying put), so no clip is dropped silen
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,13 +86,3 @@ class ClipDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict[str, object]:
         clip = self.clips[i]
         return {"video": load_training_clip(clip, self.num_frames, self.fps, *self.size), "prompt": clip.prompt}
-
-
-def pool_frames(videos: list[Path], stride: int = 4, batch: int = 64) -> Iterator[torch.Tensor]:
-    """Every ``stride``-th frame of each video, as (N, 3, H, W) float batches in [0, 1]."""
-    for video in videos:
-        frames, _ = read_video(video)
-        picked = frames[::stride]
-        for start in range(0, len(picked), batch):
-            chunk = torch.from_numpy(np.ascontiguousarray(picked[start : start + batch]))
-            yield chunk.permute(0, 3, 1, 2).float() / 255.0
