@@ -49,6 +49,32 @@ def sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
+def _env_rate(env: TrackingEnv, steps: int, device: str) -> float:
+    actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
+    for _ in range(10):  # includes the capture, when there is one
+        env.step(actions.normal_(0, 0.5))
+    sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions.normal_(0, 0.5))
+    sync(device)
+    return steps * env.num_envs / (time.perf_counter() - t0)
+
+
+def _captured_matches_eager(robot, motion, envs: int, device: str, steps: int = 60) -> float:
+    """Largest observation difference between a captured and an op-by-op env over the same steps
+    (deterministic settings: evaluation config, the same actions)."""
+    config = EnvConfig(num_envs=envs).evaluation(envs)
+    a, b = (TrackingEnv(robot, [motion], replace(config, cuda_graph=on), device) for on in (True, False))
+    g = torch.Generator(device=a.device).manual_seed(0)
+    worst = 0.0
+    for _ in range(steps):
+        actions = torch.randn(envs, a.num_actions, device=a.device, generator=g) * 0.5
+        obs_a, obs_b = a.step(actions)[0]["critic"], b.step(actions)[0]["critic"]
+        worst = max(worst, float((obs_a - obs_b).abs().max()))
+    return worst
+
+
 def throughput(args) -> dict:
     robot = load_robot("go2")
     motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
@@ -63,20 +89,19 @@ def throughput(args) -> dict:
         sim.step(targets)
     sync(args.device)
     raw = args.steps * args.envs / (time.perf_counter() - t0)
-    actions = torch.zeros(args.envs, env.num_actions, device=env.device)
-    for _ in range(10):
-        env.step(actions.normal_(0, 0.5))
-    sync(args.device)
-    t0 = time.perf_counter()
-    for _ in range(args.steps):
-        env.step(actions.normal_(0, 0.5))
-    sync(args.device)
-    full = args.steps * args.envs / (time.perf_counter() - t0)
-    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "env_steps_per_s": full, "share_of_raw": full / raw}
-    print(
-        f"{args.envs} envs: raw mujoco_warp {raw:,.0f} env-steps/s (× {env.cfg.decimation} physics steps each); "
-        f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of raw"
-    )
+    full = _env_rate(env, args.steps, args.device)
+    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "env_steps_per_s": full, "share_of_raw": full / raw,
+           "captured": env.captured}  # fmt: skip
+    line = (f"{args.envs} envs: raw mujoco_warp {raw:,.0f} env-steps/s (× {env.cfg.decimation} physics steps each); "
+            f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of raw")  # fmt: skip
+    if args.device == "cuda":
+        eager_env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs, cuda_graph=False), args.device)
+        eager = _env_rate(eager_env, args.steps, args.device)
+        diff = _captured_matches_eager(robot, motion, min(args.envs, 256), args.device)
+        out.update(eager_env_steps_per_s=eager, captured_vs_eager_max_obs_diff=diff)
+        line += (f" ({'one CUDA graph a step' if env.captured else 'capture FAILED'}); op by op {eager:,.0f} "
+                 f"= {100 * eager / raw:.0f} %; captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
+    print(line)
     return out
 
 

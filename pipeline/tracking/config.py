@@ -79,6 +79,7 @@ class EnvConfig:
     sampling_decay: float = 0.001  # EMA rate of the per-bin failure estimate
     soft_joint_limit: float = 0.9  # share of the joint range beyond which the limit penalty starts
     randomise: bool = True  # reset noise, pushes, friction, mass; off for evaluation
+    cuda_graph: bool = True  # on a GPU, capture the whole step as one CUDA graph (off: launch op by op)
 
     def evaluation(self, num_envs: int) -> EnvConfig:
         """Full-length episodes from frame 0: no noise, pushes or randomisation."""

@@ -1,7 +1,9 @@
 """The batched tracking environment (rsl-rl-lib's VecEnv): several motions share one simulator.
 
 Env ``i`` tracks motion ``motion_of[i]``; envs of one motion are contiguous, so each motion's policy
-sees its own slice (``slices``). One ``step`` advances every world by one 50 Hz policy step.
+sees its own slice (``slices``). One ``step`` advances every world by one 50 Hz policy step. On a GPU
+the whole step is one CUDA graph (``capture``): every buffer the step touches is persistent and
+updated in place, and nothing in it waits on the GPU.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pipeline import rotations as rot
 from pipeline.motion import Motion
 from pipeline.robot.model import Robot
 from pipeline.tracking import terms
+from pipeline.tracking.capture import CapturedStep
 from pipeline.tracking.config import EnvConfig
 from pipeline.tracking.reference import POLICY_FPS, ReferenceMotions
 from pipeline.tracking.sampling import AdaptiveSampler
@@ -68,8 +71,10 @@ class TrackingEnv:
         self.end_bodies = self.foot_body  # the calves carry the feet
         self.actions = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         self.last_actions = torch.zeros_like(self.actions)
+        self._action_in = torch.zeros_like(self.actions)  # the step's input, copied in before each step
         self.push_timer = torch.zeros(self.num_envs, device=self.device)
-        self._prev_pos = self._prev_quat = None
+        self._prev_pos, self._prev_quat = self.sim.body_pos().clone(), self.sim.body_quat().clone()
+        self._step = CapturedStep(self._advance, self.device, (self.generator,), enabled=config.cuda_graph)
         self.reset_all()
 
     # --- reference and robot bodies -----------------------------------------------------------
@@ -133,12 +138,10 @@ class TrackingEnv:
         self.last_actions.masked_fill_(column, 0.0)
         self.sim.forward()
         pos, quat = self.sim.body_pos(), self.sim.body_quat()
-        if self._prev_pos is None:
-            self._prev_pos, self._prev_quat = pos.clone(), quat.clone()
         # Start from the reference's velocity, so that the first finite difference is not a jolt.
         bodies = column.unsqueeze(2)
-        self._prev_pos = torch.where(bodies, pos - self.ref.body_lin_vel[idx] * self.dt, self._prev_pos)
-        self._prev_quat = torch.where(bodies, quat, self._prev_quat)
+        self._prev_pos.copy_(torch.where(bodies, pos - self.ref.body_lin_vel[idx] * self.dt, self._prev_pos))
+        self._prev_quat.copy_(torch.where(bodies, quat, self._prev_quat))
 
     def _push(self) -> None:
         if not self.cfg.randomise:
@@ -190,9 +193,24 @@ class TrackingEnv:
         return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs])
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        self.last_actions = self.actions
-        self.actions = actions.detach().clone()
-        self._prev_pos, self._prev_quat = self.sim.body_pos().clone(), self.sim.body_quat().clone()
+        self._action_in.copy_(actions.detach())
+        obs, reward, dones, time_outs, log = self._step()
+        # Copies for the caller: runners keep this step's observations while the next step is written.
+        extras = {"time_outs": time_outs.clone(), "log": {k: v.clone() for k, v in log.items()}}
+        return obs.clone(), reward.clone(), dones.clone(), extras
+
+    @property
+    def captured(self) -> bool:
+        """Whether steps now replay one CUDA graph."""
+        return self._step.captured
+
+    def _advance(self) -> tuple[TensorDict, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """One policy step from ``_action_in``, in place (see ``CapturedStep``). The per-env terms and
+        metrics it leaves in ``last_*`` are rewritten by the next step."""
+        self.last_actions.copy_(self.actions)
+        self.actions.copy_(self._action_in)
+        self._prev_pos.copy_(self.sim.body_pos())
+        self._prev_quat.copy_(self.sim.body_quat())
         self.sim.step(self.default_joint_pos + self.action_scale * self.actions)
         self.frame += 1
         self.episode_length_buf += 1
@@ -215,8 +233,7 @@ class TrackingEnv:
         self._reset(dones)
         self._push()
         obs = self._observations(self._robot_bodies(), self._ref_bodies())
-        extras = {"time_outs": time_out & ~terminated, "log": log}
-        return obs, reward, dones, extras
+        return obs, reward, dones, self.last_time_out, log
 
     def _rewards(self, robot: terms.Bodies, ref: terms.Bodies) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         w, s = self.cfg.weights, self.cfg.stds

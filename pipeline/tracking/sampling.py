@@ -36,11 +36,14 @@ class AdaptiveSampler:
         """Episodes of ``motion`` ending at ``frame``; ``failed`` marks terminations (not time-outs).
         With ``ended``, only those entries count (a mask, so that no host round trip picks them out)."""
         ended = torch.ones_like(failed) if ended is None else ended
-        at = (motion, (frame // self.frames_per_bin).clamp(max=self.max_bins - 1))
-        hits = torch.zeros_like(self.failures).index_put_(at, (failed & ended).float(), accumulate=True)
-        seen = torch.zeros_like(self.failures).index_put_(at, ended.float(), accumulate=True)
-        rate = torch.where(seen > 0, hits / seen.clamp_min(1), self.failures)
-        self.failures = torch.where(seen > 0, (1 - self.decay) * self.failures + self.decay * rate, self.failures)
+        # Accumulated into flat (motion, bin) cells with index_add_: no sort, no host sync (CUDA-graph safe).
+        cell = motion * self.max_bins + (frame // self.frames_per_bin).clamp(max=self.max_bins - 1)
+        flat = torch.zeros(self.failures.numel(), device=self.device)
+        hits = flat.index_add(0, cell, (failed & ended).float()).view_as(self.failures)
+        seen = flat.index_add(0, cell, ended.float()).view_as(self.failures)
+        rate = hits / seen.clamp_min(1)
+        # In place: a captured step reads this very buffer.
+        self.failures.copy_(torch.where(seen > 0, (1 - self.decay) * self.failures + self.decay * rate, self.failures))
 
     def probabilities(self) -> torch.Tensor:
         """(M, max_bins) start-bin probabilities per motion."""
@@ -54,8 +57,10 @@ class AdaptiveSampler:
 
     def sample(self, motion: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """Start frames for envs tracking ``motion``."""
-        probs = self.probabilities()[motion]
-        bins = torch.multinomial(probs, 1, generator=generator).squeeze(1)
+        # Inverse-CDF draw rather than torch.multinomial: same work on CPU and GPU, and capturable.
+        cdf = self.probabilities()[motion].cumsum(1)
+        u = torch.rand(len(motion), 1, device=self.device, generator=generator) * cdf[:, -1:]
+        bins = torch.searchsorted(cdf, u, right=True).squeeze(1).clamp(max=self.max_bins - 1)
         offset = torch.rand(len(motion), device=self.device, generator=generator) * self.frames_per_bin
         frame = bins * self.frames_per_bin + offset.long()
         return torch.minimum(frame, self.lengths[motion] - 2).clamp_min(0)

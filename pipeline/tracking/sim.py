@@ -1,14 +1,16 @@
 """N worlds of the robot on mujoco_warp, PD position-controlled, with torch views of the state.
 
 The robot's actuators become position servos about a target (kp, kd from the description; the motor
-torque limits are kept as force limits). The same code runs on a CUDA device (the decimated steps
-captured as one CUDA graph) and on warp's CPU device.
+torque limits are kept as force limits). The same code runs on a CUDA device and on warp's CPU device;
+on both, the decimated steps and the kinematics pass are warp graphs (on CUDA, unless the env captures
+its whole step).
 """
 
 from __future__ import annotations
 
 import contextlib
 import warnings
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -79,7 +81,7 @@ class TrackingSim:
         parent = m.body_parentid[m.geom_bodyid]
         self._geom_body = torch.as_tensor(m.geom_bodyid, device=self.device)
         self._geom_parent = torch.as_tensor(parent, device=self.device)
-        self._graph = None
+        self._graphs: dict[str, object] = {}  # name → warp graph (False: capture failed)
 
     # --- state ------------------------------------------------------------------------------------
     def set_state(
@@ -106,42 +108,57 @@ class TrackingSim:
 
     def forward(self) -> None:
         """Recompute positions after states were written (kinematics for all worlds)."""
+        self._launch("kinematics", lambda: self.mjw.kinematics(self.model, self.data))
+
+    def step(self, targets: torch.Tensor) -> None:
+        """Hold the PD targets for `decimation` physics steps."""
+        self.ctrl[:, self.ctrl_index] = targets
+
+        def physics() -> None:
+            for _ in range(self.decimation):
+                self.mjw.step(self.model, self.data)
+
+        self._launch("step", physics)
+
+    def _launch(self, name: str, work: Callable[[], None]) -> None:
+        """Run warp ``work`` as a graph: run once (kernels compile), captured, then replayed. Warp graphs
+        exist on the CPU too, where replaying from C++ is ~6× faster than launching from Python.
+        Inside the env's CUDA capture of its whole step, the kernels join that capture instead."""
+        # On CUDA warp works on torch's stream, so tensor writes before and after land in order.
         with wp.ScopedDevice(self.wp_device), self._torch_stream():
-            self.mjw.kinematics(self.model, self.data)
+            if self.device.type == "cuda" and torch.cuda.is_current_stream_capturing():
+                work()
+                return
+            graph = self._graphs.get(name)
+            if graph is None:
+                work()
+                self._graphs[name] = self._capture(work)
+            elif graph:
+                wp.capture_launch(graph)
+            else:
+                work()
+
+    def _capture(self, work: Callable[[], None]):
+        # CUDA cannot capture on torch's (legacy) default stream: capture on a side stream, then launch
+        # the graph on torch's stream, in order with the tensor writes around it.
+        side = wp.Stream(self.wp_device) if self.device.type == "cuda" else None
+        if side is not None:
+            side.wait_stream(wp.get_stream(self.wp_device))
+        try:
+            with contextlib.ExitStack() as scope:
+                if side is not None:
+                    scope.enter_context(wp.ScopedStream(side))
+                capture = scope.enter_context(wp.ScopedCapture(device=self.wp_device, stream=side))
+                work()
+            return capture.graph
+        except RuntimeError as exc:  # still correct without the graph, only slower
+            warnings.warn(f"graph capture failed ({exc}); launching kernel by kernel", RuntimeWarning, stacklevel=3)
+            return False
 
     def _torch_stream(self):
         if self.device.type == "cuda":
             return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream()))
         return contextlib.nullcontext()
-
-    def step(self, targets: torch.Tensor) -> None:
-        """Hold the PD targets for `decimation` physics steps."""
-        self.ctrl[:, self.ctrl_index] = targets
-        # On CUDA warp works on torch's stream, so the targets written above land before the physics runs.
-        with wp.ScopedDevice(self.wp_device), self._torch_stream():
-            if self.device.type != "cuda":
-                for _ in range(self.decimation):
-                    self.mjw.step(self.model, self.data)
-                return
-            if self._graph is None:
-                self.mjw.step(self.model, self.data)  # compile and warm up outside the capture
-                # CUDA cannot capture on torch's (legacy) default stream: capture on a side stream once,
-                # then launch the graph on torch's stream, in order with the tensor writes around it.
-                side = wp.Stream(self.wp_device)
-                side.wait_stream(wp.get_stream(self.wp_device))
-                try:
-                    with wp.ScopedStream(side), wp.ScopedCapture(stream=side) as capture:
-                        for _ in range(self.decimation):
-                            self.mjw.step(self.model, self.data)
-                    self._graph = capture.graph
-                except RuntimeError as exc:  # still correct without the graph, only slower
-                    warnings.warn(f"CUDA graph capture failed ({exc}); stepping without", RuntimeWarning, stacklevel=2)
-                    self._graph = False
-            if self._graph:
-                wp.capture_launch(self._graph)
-            else:
-                for _ in range(self.decimation):
-                    self.mjw.step(self.model, self.data)
 
     # --- views ------------------------------------------------------------------------------------
     def joint_pos(self) -> torch.Tensor:

@@ -115,3 +115,30 @@ def test_adaptive_sampling_starts_more_often_before_failures():
     frames = sampler.sample(torch.zeros(1000, dtype=torch.long), torch.Generator().manual_seed(0))
     share = ((frames >= 200) & (frames < 350)).float().mean()
     assert share > 0.6 and frames.max() <= 498
+    bins = sampler.sample(torch.zeros(20000, dtype=torch.long), torch.Generator().manual_seed(1)) // 50
+    drawn = torch.bincount(bins, minlength=10).float() / len(bins)
+    assert torch.allclose(drawn, p, atol=0.015)  # draws follow the probabilities, bin by bin
+
+
+def _held_tensors(env: TrackingEnv) -> dict[str, int]:
+    held = {}
+    for owner, name in ((env, "env"), (env.sim, "sim"), (env.sampler, "sampler"), (env.ref, "ref")):
+        for attr, value in vars(owner).items():
+            if isinstance(value, torch.Tensor) and not attr.startswith("last_"):
+                held[f"{name}.{attr}"] = value.data_ptr()
+    return held
+
+
+def test_a_step_works_in_place_so_that_one_cuda_graph_can_replay_it(go2, standing):
+    # A captured step reads and writes the buffers it saw when captured: a step that rebound one
+    # (``self.x = ...`` instead of ``self.x.copy_(...)``) would leave the graph on a stale copy.
+    high = standing.states.copy()
+    high[5:, 2] += 1.0  # every env terminates and resets within a few steps
+    env = TrackingEnv(go2, [Motion(high, 50.0, name="high")], EnvConfig(num_envs=4), seed=1)
+    before = _held_tensors(env)
+    resets = 0
+    for _ in range(12):
+        _, _, dones, _ = env.step(torch.randn(4, 12) * 0.3)
+        resets += int(dones.sum())
+    assert resets > 0
+    assert _held_tensors(env) == before

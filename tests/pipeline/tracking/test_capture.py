@@ -1,0 +1,65 @@
+"""The env step as one CUDA graph: off the GPU the step simply runs; on a GPU the replayed graph
+steps exactly like the op-by-op env (those cases run only where CUDA is, e.g. `pytest -m gpu`)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.motion import Motion
+from pipeline.tracking.capture import CapturedStep
+from pipeline.tracking.config import EnvConfig
+from pipeline.tracking.env import TrackingEnv
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+
+
+def test_off_the_gpu_the_step_runs_on_every_call():
+    calls = []
+    step = CapturedStep(lambda: calls.append(1) or torch.ones(1), torch.device("cpu"))
+    for _ in range(6):
+        assert step().item() == 1.0
+    assert len(calls) == 6 and not step.captured
+
+
+def _falling(standing: Motion) -> Motion:
+    high = standing.states.copy()
+    high[15:, 2] += 1.0  # the robot cannot follow: every env terminates and resets mid-run
+    return Motion(high, 50.0, name="high")
+
+
+@pytest.mark.gpu
+@cuda
+def test_the_captured_step_matches_the_op_by_op_step(go2, standing):
+    motions = [standing, _falling(standing)]
+    config = EnvConfig(num_envs=64).evaluation(64)
+    captured, eager = (TrackingEnv(go2, motions, replace(config, cuda_graph=on), "cuda") for on in (True, False))
+    g = torch.Generator(device="cuda").manual_seed(0)
+    resets = 0
+    for _ in range(40):
+        actions = torch.randn(64, 12, device="cuda", generator=g) * 0.3
+        obs_c, reward_c, dones_c, _ = captured.step(actions)
+        obs_e, reward_e, dones_e, _ = eager.step(actions)
+        assert torch.allclose(obs_c["critic"], obs_e["critic"], atol=1e-4)
+        assert torch.allclose(reward_c, reward_e, atol=1e-5) and torch.equal(dones_c, dones_e)
+        resets += int(dones_c.sum())
+    assert captured.captured and not eager.captured and resets > 0
+
+
+@pytest.mark.gpu
+@cuda
+def test_a_captured_training_env_randomises_and_returns_fresh_tensors(go2, standing):
+    env = TrackingEnv(go2, [_falling(standing)], EnvConfig(num_envs=32), "cuda", seed=2)
+    previous = None
+    for _ in range(30):
+        obs, _, _, _ = env.step(torch.zeros(32, 12, device="cuda"))
+        if previous is not None:
+            assert obs["policy"].data_ptr() != previous.data_ptr()  # runners keep the last one
+            assert not torch.equal(obs["policy"], previous)
+        previous = obs["policy"]
+    assert env.captured
+    starts = env.frame.cpu().numpy()
+    assert len(np.unique(starts)) > 3  # resets drew start frames anywhere, inside the graph
