@@ -1,7 +1,9 @@
 """End-to-end throughput of the whole pipeline on the embedded defaults (`unimo run`), and where the
 time goes: motions per hour (wall clock) and each stage's share of the summed stage-run time.
 
-    .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--json out.json]
+    .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--settings batch.json] [--json out.json]
+
+On a GPU host, give the GPU stages their share with UNIMO_STAGE_RESOURCES (bench/gpu_figures.sh e2e).
 """
 
 from __future__ import annotations
@@ -24,18 +26,19 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--prompts", type=int, default=4)
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--settings", type=Path, help="batch settings (stage settings such as tracking envs)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     repo = Path(__file__).resolve().parents[1]
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=repo
     ).stdout.strip()
-    unimo = str(Path(sys.executable).with_name("unimo"))
     with tempfile.TemporaryDirectory() as home:
         env = {**os.environ, "UNIMO_HOME": home}
-        cmd = [unimo, "run", "--prompts", str(args.prompts)] + (["--quick"] if args.quick else [])
+        cmd = [sys.executable, "-m", "api.cli.main", "run", "--prompts", str(args.prompts)]
+        cmd += (["--quick"] if args.quick else []) + (["--settings", str(args.settings)] if args.settings else [])
         t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, cwd=repo)
         wall = time.perf_counter() - t0
         engine = create_engine(f"sqlite:///{home}/unimo.db")
         with engine.connect() as conn:
@@ -48,14 +51,24 @@ def main() -> None:
             busy[stage] += (_t(finished) - _t(started)).total_seconds()
     total = sum(busy.values())
     motions = sum(states.values())
-    settings = "quick" if args.quick else "default"
-    print(f"machine {platform.node()} ({os.cpu_count()} CPUs), commit {commit}, {settings} settings")
+    settings = ("quick" if args.quick else "default") + (f" + {args.settings.name}" if args.settings else "")
+    card = _card()
+    print(f"machine {platform.node()} ({os.cpu_count()} CPUs{', ' + card if card else ''}), commit {commit}, "
+          f"{settings} settings, stage resources {os.environ.get('UNIMO_STAGE_RESOURCES', 'default')}")  # fmt: skip
 
     print(f"{motions} motions ({states}) in {wall:.0f} s wall: {3600 * motions / wall:.0f} motions/hour")
     for stage, seconds in sorted(busy.items(), key=lambda kv: -kv[1]):
         print(f"  {stage:15s} {seconds:7.1f} s  {100 * seconds / total:5.1f} %")
     if args.json:
-        args.json.write_text(json.dumps({"wall_s": wall, "states": states, "stage_seconds": busy}, indent=2))
+        args.json.write_text(
+            json.dumps({"wall_s": wall, "states": states, "stage_seconds": busy, "card": card}, indent=2)
+        )
+
+
+def _card() -> str:
+    import torch
+
+    return torch.cuda.get_device_name() if torch.cuda.is_available() else ""
 
 
 def _t(value):

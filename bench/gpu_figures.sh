@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking|packing [MINUTES]
+#   bash bench/gpu_figures.sh tracking [MINUTES] | packing [ITERATIONS] | e2e [PROMPTS]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -11,6 +11,11 @@ case "$1" in
     python3 bench/tracking.py throughput --envs 1024 --steps 300 --json "$out/throughput_1024.json" 2>&1 | tee -a "$out/throughput.log"
     python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" \
       --json "$out/train.json" 2>&1 | tee "$out/train.log" ;;
+  e2e)
+    # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
+    export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'
+    python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json --json "$out/e2e.json" \
+      2>&1 | tee "$out/e2e.log" ;;
   packing)
     python3 bench/packing.py --actors 1 2 4 --motions-per-actor 2 --envs 1024 --iterations "${2:-40}" 2>&1 \
       | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/packing.log" ;;

@@ -3,11 +3,11 @@
     .venv/bin/python bench/tracking.py throughput [--envs 4096] [--device cuda]
     .venv/bin/python bench/tracking.py train [--envs-per-motion 1024] [--minutes 8] [--json out.json]
 
-`throughput` steps the same PD model and world count (a) raw, mujoco_warp's step × decimation with the
-CUDA graph, and (b) through TrackingEnv (observations, rewards, terminations, resets), with random
-actions; env steps are policy steps × envs. `train` packs the AI4Animation mocap clips
-(../shared/data/ai4animation_go2, evaluation only) and choreographed clips on one device and trains
-one policy each until steady success, the iteration cap or the time budget.
+`throughput` steps the same PD model and world count (a) raw, mujoco_warp's step × decimation as one
+warp graph, standing and with random PD targets, and (b) through TrackingEnv (observations, rewards,
+terminations, resets), with random actions; env steps are policy steps × envs. `train` packs the
+AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) and choreographed clips on
+one device and trains one policy each until steady success, the iteration cap or the time budget.
 """
 
 from __future__ import annotations
@@ -61,6 +61,28 @@ def _env_rate(env: TrackingEnv, steps: int, device: str) -> float:
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
+def _raw_rate(env: TrackingEnv, steps: int, device: str, spread: float) -> float:
+    """mujoco_warp alone: the decimated physics as one warp graph, PD targets about the default pose with
+    ``spread`` like the env's random actions (falls and contacts cost work), no resets."""
+    sim = env.sim
+    sim.set_state(torch.ones(env.num_envs, dtype=torch.bool, device=env.device),
+                  env.ref.root_state[env.ref.index(env.motion_of, torch.zeros_like(env.frame))],
+                  *(torch.zeros(env.num_envs, n, device=env.device) for n in (3, 3, env.num_actions)))  # fmt: skip
+    noise = torch.zeros(env.num_envs, env.num_actions, device=env.device)
+
+    def targets() -> torch.Tensor:
+        return env.default_joint_pos + env.action_scale * noise.normal_(0, spread)
+
+    for _ in range(10):
+        sim.step(targets())
+    sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step(targets())
+    sync(device)
+    return steps * env.num_envs / (time.perf_counter() - t0)
+
+
 def _captured_matches_eager(robot, motion, envs: int, device: str, steps: int = 60) -> float:
     """Largest observation difference between a captured and an op-by-op env over the same steps
     (deterministic settings: evaluation config, the same actions)."""
@@ -79,21 +101,16 @@ def throughput(args) -> dict:
     robot = load_robot("go2")
     motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
     env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
-    sim = env.sim
-    targets = env.default_joint_pos.expand(args.envs, -1).contiguous()
-    for _ in range(10):
-        sim.step(targets)
-    sync(args.device)
-    t0 = time.perf_counter()
-    for _ in range(args.steps):
-        sim.step(targets)
-    sync(args.device)
-    raw = args.steps * args.envs / (time.perf_counter() - t0)
+    standing = _raw_rate(env, args.steps, args.device, spread=0.0)
+    random_targets = _raw_rate(env, args.steps, args.device, spread=0.5)
+    raw = max(standing, random_targets)  # the stricter reference for the env's share
     full = _env_rate(env, args.steps, args.device)
-    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "env_steps_per_s": full, "share_of_raw": full / raw,
+    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "raw_standing": standing,
+           "raw_random_targets": random_targets, "env_steps_per_s": full, "share_of_raw": full / raw,
            "captured": env.captured}  # fmt: skip
-    line = (f"{args.envs} envs: raw mujoco_warp {raw:,.0f} env-steps/s (× {env.cfg.decimation} physics steps each); "
-            f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of raw")  # fmt: skip
+    line = (f"{args.envs} envs: raw mujoco_warp {standing:,.0f} env-steps/s standing, {random_targets:,.0f} with "
+            f"random targets (× {env.cfg.decimation} physics steps each); "
+            f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of the faster raw")  # fmt: skip
     if args.device == "cuda":
         eager_env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs, cuda_graph=False), args.device)
         eager = _env_rate(eager_env, args.steps, args.device)
