@@ -5,6 +5,8 @@
 2. All frames at once in torch (CPU or GPU): confidence-weighted robust reprojection error through
    the robot's forward kinematics and the pinhole camera, plus temporal smoothness, joint limits and
    the floor; then feet found in stance (low and still) are held on the floor without sliding.
+   Between the two passes, left/right landmark pairs the detector swapped (a side view shows both
+   legs of a pair on top of each other) are swapped back where the first pass explains them far better.
 
 The result is resampled to the motion rate (50 Hz) and reports per-frame reprojection error in pixels.
 """
@@ -40,6 +42,10 @@ class FitSettings:
     contact_height: float = 0.02  # m above the stance height: a foot this low and ...
     contact_speed: float = 0.15  # m/s ... this slow is planted
     min_confidence: float = 0.2  # below: the landmark is treated as unseen
+    # A detected left/right pair is swapped back when that costs under this share of the error as
+    # detected, and the error as detected is over swap_min_px (never for pairs the fit explains).
+    swap_ratio: float = 0.5
+    swap_min_px: float = 8.0
     output_fps: float = 50.0
     device: str = "cpu"
 
@@ -79,6 +85,7 @@ class KinematicFitter:
             rot.rotate_inverse, np.tile(anchor_quat, (len(self.rigid), 1)), lm_world[self.rigid] - anchor_pos
         )
         self.contact_z = float(self.fk.feet(stand)[:, 2].mean())
+        self.mirror_pairs = mirror_pairs(d.landmark_names)
 
     def _rigid_on_anchor(self, point) -> bool:
         """On the anchor body, or on a child whose joints all turn about axes through the point
@@ -143,8 +150,8 @@ class KinematicFitter:
         root_pos = torch.tensor(roots[1:, :3], device=dev, requires_grad=True)
         root_quat = torch.tensor(roots[1:, 3:7], device=dev, requires_grad=True)
         joints = torch.tensor(np.tile(self.robot.default_state()[7:], (frames - 1, 1)), device=dev, requires_grad=True)
-        target = torch.as_tensor(keypoints, device=dev)
-        weight = torch.as_tensor(confidence, device=dev)
+        target = torch.tensor(keypoints, device=dev)  # copies: mirrored detections get swapped back in place
+        weight = torch.tensor(confidence, device=dev)
         lo = torch.as_tensor(self.robot.joint_limits[:, 0], device=dev)
         hi = torch.as_tensor(self.robot.joint_limits[:, 1], device=dev)
 
@@ -185,6 +192,9 @@ class KinematicFitter:
         self._optimize(params, lambda: loss_terms(states(), None), s.iterations)
         with torch.no_grad():
             st = states()
+            pixels, _ = camera.project(fk.landmarks(st))
+            swapped = self._unswap_mirrored(pixels, target, weight)
+            confidence = weight.cpu().numpy()
             feet = self.fk.feet(st).cpu().numpy()
         speed = np.linalg.norm(np.gradient(feet[..., :2], axis=0), axis=-1) * fps
         planted_np = (feet[..., 2] - self.contact_z < s.contact_height) & (speed < s.contact_speed)
@@ -213,8 +223,25 @@ class KinematicFitter:
                 "max_px": float(per_frame.max()),
                 "planted_share": float(planted_np.mean()),
                 "unseen_frames": int(unseen.sum()),
+                "swapped_pairs": swapped,
             },
         )
+
+    def _unswap_mirrored(self, pixels: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> int:
+        """Swap back, in place, the (frame, left/right pair) detections that the fitted ``pixels``
+        explain far better swapped; a landmark's confidence goes with it. Returns how many."""
+        if not self.mirror_pairs:
+            return 0
+        s = self.settings
+        a, b = (torch.as_tensor(i, device=target.device) for i in zip(*self.mirror_pairs, strict=True))
+        ka, kb, wa, wb = target[:, a], target[:, b], weight[:, a], weight[:, b]
+        pa, pb = pixels[:, a], pixels[:, b]
+        keep = wa * (pa - ka).norm(dim=-1) + wb * (pb - kb).norm(dim=-1)
+        cross = wb * (pa - kb).norm(dim=-1) + wa * (pb - ka).norm(dim=-1)
+        swap = (cross < s.swap_ratio * keep) & (keep > s.swap_min_px * (wa + wb))  # (T, pairs)
+        target[:, a], target[:, b] = torch.where(swap[..., None], kb, ka), torch.where(swap[..., None], ka, kb)
+        weight[:, a], weight[:, b] = torch.where(swap, wb, wa), torch.where(swap, wa, wb)
+        return int(swap.sum())
 
     def _optimize(self, params: list[torch.Tensor], closure_loss, iterations: int) -> None:
         optimizer = torch.optim.Adam(params, lr=self.settings.learning_rate)
@@ -225,3 +252,15 @@ class KinematicFitter:
             loss.backward()
             optimizer.step()
             schedule.step()
+
+
+def mirror_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Index pairs of left/right landmarks by the legs' naming (``FL_foot`` ↔ ``FR_foot``, ``RL_hip`` ↔ ``RR_hip``)."""
+    index = {n: i for i, n in enumerate(names)}
+    pairs = []
+    for name, i in index.items():
+        if len(name) > 3 and name[0] in "FR" and name[1] == "L" and name[2] == "_":
+            partner = index.get(f"{name[0]}R{name[2:]}")
+            if partner is not None:
+                pairs.append((i, partner))
+    return pairs

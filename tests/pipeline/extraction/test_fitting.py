@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pipeline import rotations as rot
-from pipeline.extraction.fitting import KinematicFitter
+from pipeline.extraction.fitting import FitSettings, KinematicFitter
 from pipeline.generation.choreography import Choreographer
 from pipeline.motion.resample import resample
 from pipeline.prompts.proposal import parse_prompt
@@ -64,3 +64,26 @@ def test_frames_without_confident_landmarks_have_unknown_error(go2, clip):
     result = KinematicFitter(go2).fit(pixels, confidence, go2.canonical_camera, fps=24.0)
     assert np.isinf(result.reprojection_px[5:8]).all() and np.isfinite(result.reprojection_px[:5]).all()
     assert result.stats["unseen_frames"] == 3 and np.isinf(result.max_px)
+
+
+def test_left_and_right_legs_the_detector_swapped_are_swapped_back(go2, clip):
+    truth, pixels = clip
+    names = go2.description.landmark_names
+    pairs = [(names.index(f"FL_{p}"), names.index(f"FR_{p}")) for p in ("foot", "knee")]
+    frames = np.flatnonzero(np.abs(truth.states[:, 8] - truth.states[:, 11]) > 0.3)  # the paw is up: legs apart
+    swapped_frames = frames[len(frames) // 2 : len(frames) // 2 + 6]
+    assert len(swapped_frames) == 6
+    detected = pixels.copy()
+    for a, b in pairs:
+        detected[swapped_frames, a], detected[swapped_frames, b] = pixels[swapped_frames, b], pixels[swapped_frames, a]
+    confidence = np.ones(pixels.shape[:2])
+    fixed = KinematicFitter(go2).fit(detected, confidence, go2.canonical_camera, fps=24.0)
+    as_detected = KinematicFitter(go2, FitSettings(swap_ratio=0.0)).fit(
+        detected, confidence, go2.canonical_camera, fps=24.0
+    )
+    # At least half of the 12 swapped detections come back; the fit explains the rest either way.
+    assert fixed.stats["swapped_pairs"] >= 6 and as_detected.stats["swapped_pairs"] == 0
+    mpjpe_fixed, _, _ = _errors(fixed.frame_states, truth.states)
+    mpjpe_detected, _, _ = _errors(as_detected.frame_states, truth.states)
+    assert mpjpe_fixed < 3.0 and mpjpe_fixed < mpjpe_detected, (mpjpe_fixed, mpjpe_detected)
+    assert fixed.max_px < as_detected.max_px / 2  # swapped back, the detections agree with the fit
