@@ -100,7 +100,7 @@ def _captured_matches_eager(robot, motion, envs: int, device: str, steps: int = 
 def throughput(args) -> dict:
     robot = load_robot("go2")
     motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
-    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
+    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs, cuda_graph=True), args.device)
     standing = _raw_rate(env, args.steps, args.device, spread=0.0)
     random_targets = _raw_rate(env, args.steps, args.device, spread=0.5)
     raw = max(standing, random_targets)  # the stricter reference for the env's share

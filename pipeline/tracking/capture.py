@@ -53,11 +53,15 @@ class CapturedStep(Generic[T]):
         self._calls += 1
         if not self.enabled or self._calls <= self.warmup:
             return self.fn()
+        # A failed capture leaves a registered generator in capture mode: keep its state to put back.
+        saved = [g.clone_state() for g in self.generators]
         try:
             self._capture()
         except RuntimeError as exc:  # still correct without the graph, only slower
             warnings.warn(f"CUDA graph capture of the env step failed ({exc}); stepping eagerly",
                           RuntimeWarning, stacklevel=2)  # fmt: skip
+            for g, state in zip(self.generators, saved, strict=True):
+                g.graphsafe_set_state(state)
             self.enabled, self._graph = False, None
             return self.fn()
         self._graph.replay()  # capturing records the step without running it
@@ -74,6 +78,10 @@ class CapturedStep(Generic[T]):
         with torch.cuda.graph(graph, stream=stream):
             wp_stream = wp.stream_from_torch(stream)
             mode = {"capture_mode": wp.CaptureMode.GLOBAL} if hasattr(wp, "CaptureMode") else {}
-            with wp.ScopedStream(wp_stream), wp.ScopedCapture(stream=wp_stream, external=True, **mode) as capture:
+            # sync_enter=False: a wait on warp's previous stream would tie the capture to uncaptured work.
+            with (
+                wp.ScopedStream(wp_stream, sync_enter=False),
+                wp.ScopedCapture(stream=wp_stream, external=True, **mode) as capture,
+            ):
                 outputs = self.fn()
         self._graph, self._outputs, self._warp_capture = graph, outputs, capture

@@ -2,8 +2,8 @@
 
 Env ``i`` tracks motion ``motion_of[i]``; envs of one motion are contiguous, so each motion's policy
 sees its own slice (``slices``). One ``step`` advances every world by one 50 Hz policy step. On a GPU
-the whole step is one CUDA graph (``capture``): every buffer the step touches is persistent and
-updated in place, and nothing in it waits on the GPU.
+the whole step can be one CUDA graph (``EnvConfig.cuda_graph``, ``capture``): every buffer the step
+touches is persistent and updated in place, and nothing in it waits on the GPU.
 """
 
 from __future__ import annotations

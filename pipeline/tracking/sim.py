@@ -157,7 +157,9 @@ class TrackingSim:
 
     def _torch_stream(self):
         if self.device.type == "cuda":
-            return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream()))
+            # Inside a capture, waiting on warp's previous stream would invalidate it (uncaptured work).
+            capturing = torch.cuda.is_current_stream_capturing()
+            return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream()), sync_enter=not capturing)
         return contextlib.nullcontext()
 
     # --- views ------------------------------------------------------------------------------------

@@ -52,7 +52,7 @@ def test_the_captured_step_matches_the_op_by_op_step(go2, standing):
 @pytest.mark.gpu
 @cuda
 def test_a_captured_training_env_randomises_and_returns_fresh_tensors(go2, standing):
-    env = TrackingEnv(go2, [_falling(standing)], EnvConfig(num_envs=32), "cuda", seed=2)
+    env = TrackingEnv(go2, [_falling(standing)], EnvConfig(num_envs=32, cuda_graph=True), "cuda", seed=2)
     previous = None
     for _ in range(30):
         obs, _, _, _ = env.step(torch.zeros(32, 12, device="cuda"))
