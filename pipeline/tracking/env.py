@@ -113,10 +113,7 @@ class TrackingEnv:
         ang_vel_w = self.ref.body_ang_vel[idx, self.anchor].clone()
         joint_vel = self.ref.joint_vel[idx].clone()
         if cfg.randomise:
-
-            def noise(*shape, scale):
-                return (torch.rand(*shape, device=self.device, generator=g) * 2 - 1) * scale
-
+            noise = self._uniform
             state[:, :2] += noise(n, 2, scale=cfg.reset_pos)
             state[:, 2] += noise(n, scale=cfg.reset_pos / 5)
             rpy = torch.stack(
@@ -129,9 +126,7 @@ class TrackingEnv:
             lin_vel += noise(n, 3, scale=cfg.reset_lin_vel)
             ang_vel_w += noise(n, 3, scale=cfg.reset_ang_vel)
             self.sim.randomise_physics(mask, cfg.friction_range, cfg.base_mass_scale, g)
-            lo, hi = cfg.push_interval_s
-            fresh = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
-            self.push_timer.copy_(torch.where(mask, fresh, self.push_timer))
+            self._rearm_push(mask)
         self.sim.set_state(mask, state, lin_vel, rot.rotate_inverse(state[:, 3:7], ang_vel_w), joint_vel)
         self.episode_length_buf.masked_fill_(mask, 0)
         self.actions.masked_fill_(column, 0.0)
@@ -148,14 +143,21 @@ class TrackingEnv:
             return
         # Masked rather than indexed: no host round trip (a GPU sync) to learn which envs are due.
         self.push_timer -= self.dt
-        due = (self.push_timer <= 0).unsqueeze(1)
-        g, n = self.generator, self.num_envs
-        kick = (torch.rand(n, 2, device=self.device, generator=g) * 2 - 1) * self.cfg.push_velocity
+        due = self.push_timer <= 0
+        kick = self._uniform(self.num_envs, 2, scale=self.cfg.push_velocity)
         r = self.sim.root
-        self.sim.qvel[:, r : r + 2] += kick * due
+        self.sim.qvel[:, r : r + 2] += kick * due.unsqueeze(1)
+        self._rearm_push(due)
+
+    def _rearm_push(self, envs: torch.Tensor) -> None:
+        """A fresh push interval for the envs where the (N,) mask is set."""
         lo, hi = self.cfg.push_interval_s
-        fresh = lo + torch.rand(n, device=self.device, generator=g) * (hi - lo)
-        self.push_timer.copy_(torch.where(due.squeeze(1), fresh, self.push_timer))
+        fresh = lo + torch.rand(self.num_envs, device=self.device, generator=self.generator) * (hi - lo)
+        self.push_timer.copy_(torch.where(envs, fresh, self.push_timer))
+
+    def _uniform(self, *shape: int, scale) -> torch.Tensor:
+        """Uniform noise in [-scale, scale] (a float or a tensor broadcast over ``shape``)."""
+        return (torch.rand(*shape, device=self.device, generator=self.generator) * 2 - 1) * scale
 
     # --- VecEnv -----------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
@@ -185,7 +187,7 @@ class TrackingEnv:
             width = torch.cat(
                 [torch.full((p.shape[1],), s, device=self.device) for p, s in zip(parts, scales, strict=True)]
             )
-            policy = clean + (torch.rand(clean.shape, device=self.device, generator=self.generator) * 2 - 1) * width
+            policy = clean + self._uniform(*clean.shape, scale=width)
         else:
             policy = clean
         body_pos, body_ori = terms.bodies_in_anchor_frame(robot, self.anchor)
