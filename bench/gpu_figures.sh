@@ -7,9 +7,12 @@ out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
 case "$1" in
   tracking)
+    # The capture's GPU tests first: training uses the whole-step graph only where they pass.
+    if python3 -m pytest -q -p no:cacheprovider -m gpu tests/pipeline/tracking/test_capture.py 2>&1 \
+        | tee "$out/capture_tests.log"; then graph=--cuda-graph; else graph=--no-cuda-graph; fi
     python3 bench/tracking.py throughput --envs 4096 --steps 300 --json "$out/throughput_4096.json" 2>&1 | tee "$out/throughput.log"
     python3 bench/tracking.py throughput --envs 1024 --steps 300 --json "$out/throughput_1024.json" 2>&1 | tee -a "$out/throughput.log"
-    python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" \
+    python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" "$graph" \
       --json "$out/train.json" 2>&1 | tee "$out/train.log" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).

@@ -134,7 +134,7 @@ def train(args) -> dict:
     trainer = TrackingTrainer(
         robot,
         motions,
-        EnvConfig(num_envs=args.envs_per_motion * len(motions)),
+        EnvConfig(num_envs=args.envs_per_motion * len(motions), cuda_graph=args.cuda_graph),
         TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=60 * args.minutes),
         device=args.device,
         log_dir=args.log_dir,
@@ -177,6 +177,12 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=8.0)
     parser.add_argument("--log-dir", type=Path)
     parser.add_argument("--json", type=Path)
+    parser.add_argument(
+        "--cuda-graph",
+        action=argparse.BooleanOptionalAction,
+        default=EnvConfig.cuda_graph,
+        help="train with the whole env step as one CUDA graph",
+    )
     args = parser.parse_args()
     print(header(args.device), flush=True)
     result = throughput(args) if args.what == "throughput" else train(args)

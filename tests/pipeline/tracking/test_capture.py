@@ -11,8 +11,9 @@ import torch
 
 from pipeline.motion import Motion
 from pipeline.tracking.capture import CapturedStep
-from pipeline.tracking.config import EnvConfig
+from pipeline.tracking.config import EnvConfig, TrainConfig
 from pipeline.tracking.env import TrackingEnv
+from pipeline.tracking.trainer import TrackingTrainer
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 
@@ -63,3 +64,16 @@ def test_a_captured_training_env_randomises_and_returns_fresh_tensors(go2, stand
     assert env.captured
     starts = env.frame.cpu().numpy()
     assert len(np.unique(starts)) > 3  # resets drew start frames anywhere, inside the graph
+
+
+@pytest.mark.gpu
+@cuda
+def test_training_captures_its_rollout_and_evaluation_steps(go2, standing):
+    # The trainer steps under torch.inference_mode: the graph is captured there, and replayed after evaluations.
+    config = EnvConfig(num_envs=64, cuda_graph=True)
+    trainer = TrackingTrainer(go2, [standing, _falling(standing)], config,
+                              TrainConfig(max_iterations=4, eval_interval=2, eval_envs=8), device="cuda")  # fmt: skip
+    results = trainer.train()
+    assert trainer.env.captured and trainer.eval_env.captured
+    assert all(r.iterations == 4 and np.isfinite(r.mean_reward).all() for r in results)
+    assert all(r.evaluation.steps > 0 for r in results)  # evaluated through the replayed graph
