@@ -58,6 +58,17 @@ def with_lead_in(robot, clip: Motion, seconds: float = 0.5) -> tuple[Motion, int
     return Motion(np.concatenate([lead, states]), clip.fps, name=clip.name), n
 
 
+def in_view(robot, motion: Motion, camera) -> np.ndarray:
+    """(T,) frames in which every landmark projects inside the image. The walking clips leave the fixed
+    view within a second; what is out of view cannot be extracted (screening cuts such clips off), so
+    errors are measured over the frames in view."""
+    from pipeline.robot.kinematics import ForwardKinematics
+
+    fk = ForwardKinematics(robot, dtype=torch.float64)
+    pixels = camera.project_np(fk.landmarks(torch.tensor(motion.states)).numpy())  # (T, K, 2)
+    return ((pixels >= 0) & (pixels < np.array([camera.width, camera.height]))).all((1, 2))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, required=True)
@@ -77,17 +88,22 @@ def main() -> None:
     settings = FitSettings(device=args.device)
     rows = []
 
-    def measure(name: str, made, truth: np.ndarray, skip: int) -> dict:
-        """Extract one clip and compare it with its truth, leaving out the first `skip` frames."""
+    def measure(name: str, made, truth: Motion, skip: int) -> dict:
+        """Extract one clip and compare it with its truth over the frames in view after the first `skip`."""
         t0 = time.perf_counter()
         result = extract(robot, detector, made.video, made.meta, settings)
+        seconds = time.perf_counter() - t0
+        keep = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
+        keep[:skip] = False
+        px = result.fit.reprojection_px[keep | (np.arange(len(keep)) < skip)]
         return {
             "clip": name,
-            "frames": len(truth),
-            "seconds": time.perf_counter() - t0,
-            "mean_px": result.fit.mean_px,
-            "max_px": result.fit.max_px,
-            **errors(result.fit.frame_states[skip:], truth[skip:]),
+            "frames": len(keep),
+            "in_view": int(keep.sum() + skip),
+            "seconds": seconds,
+            "mean_px": float(px.mean()),
+            "max_px": float(px.max()),
+            **errors(result.fit.frame_states[keep], truth.states[keep]),
         }
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,20 +112,19 @@ def main() -> None:
             out = Path(tmp) / f"gen{i}"
             made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, out)
             (truth,) = read_motions(made.truth)
-            rows.append(measure(f"sim: {proposal.text[:48]}", made, truth.states, 0))
+            rows.append(measure(f"sim: {proposal.text[:48]}", made, truth, 0))
         for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
             clip = resample(read_ai4animation(path), 24.0)
             motion, lead = with_lead_in(robot, clip)
-            out = Path(tmp) / path.stem
-            made = film(robot, motion, robot.canonical_camera, out)
-            rows.append(measure(f"mocap: {path.stem}", made, motion.states, lead))
+            made = film(robot, motion, robot.canonical_camera, Path(tmp) / path.stem)
+            rows.append(measure(f"mocap: {path.stem}", made, motion, lead))
     keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "seconds"]
-    print(f"{'clip':52s} {'T':>4s} " + " ".join(f"{k:>12s}" for k in keys))
+    print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:
-        print(f"{r['clip']:52s} {r['frames']:4d} " + " ".join(f"{r[k]:12.2f}" for k in keys))
+        print(f"{r['clip']:52s} {r['frames']:4d} {r['in_view']:7d} " + " ".join(f"{r[k]:12.2f}" for k in keys))
     overall = {k: float(np.mean([r[k] for r in rows])) for k in keys}
     per240 = float(np.mean([r["seconds"] * 240 / r["frames"] for r in rows]))
-    print(f"{'overall (mean of clips)':52s} {'':4s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
+    print(f"{'overall (mean of clips)':52s} {'':12s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
     print(f"seconds per 240-frame clip (detect + fit): {per240:.1f}")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "overall": overall, "seconds_per_240": per240}, indent=2))
