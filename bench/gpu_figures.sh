@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking [MINUTES] | packing [ITERATIONS] | e2e [PROMPTS]
+#   bash bench/gpu_figures.sh tracking [MINUTES] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -19,6 +19,11 @@ case "$1" in
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'
     python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json --json "$out/e2e.json" \
       2>&1 | tee "$out/e2e.log" ;;
+  scaling)
+    # Several GPUs of one host (#10): one tracking actor per GPU, 1 → all GPUs; NVLink multicast stays off.
+    export NCCL_NVLS_ENABLE=0
+    python3 bench/packing.py --gpus 1 2 4 8 --actors 1 --motions-per-actor 4 --envs 1024 --iterations "${2:-40}" 2>&1 \
+      | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/scaling.log" ;;
   packing)
     python3 bench/packing.py --actors 1 2 4 --motions-per-actor 2 --envs 1024 --iterations "${2:-40}" 2>&1 \
       | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/packing.log" ;;
