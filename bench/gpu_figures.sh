@@ -23,7 +23,14 @@ case "$1" in
     # Several GPUs of one host (#10): one tracking actor per GPU, 1 → all GPUs; NVLink multicast stays off.
     export NCCL_NVLS_ENABLE=0
     python3 bench/packing.py --gpus 1 2 4 8 --actors 1 --motions-per-actor 4 --envs 1024 --iterations "${2:-40}" 2>&1 \
-      | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/scaling.log" ;;
+      | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/scaling.log"
+    # A whole batch through the service on all of them: one tracking actor per GPU (0.75 of a GPU each, so
+    # two never share one, and extraction fits beside it), 8 prompts per GPU.
+    n=$(nvidia-smi -L | wc -l)
+    export UNIMO_STAGE_RESOURCES="{\"tracking\": {\"num_gpus\": 0.75, \"actors\": $n, \"max_concurrency\": 8},
+      \"extracting\": {\"num_gpus\": 0.25}}"
+    python3 bench/end_to_end.py --prompts $((8 * n)) --settings bench/gpu_e2e_settings.json --json "$out/e2e_$n.json" \
+      2>&1 | tee "$out/e2e_$n.log" ;;
   packing)
     python3 bench/packing.py --actors 1 2 4 --motions-per-actor 2 --envs 1024 --iterations "${2:-40}" 2>&1 \
       | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/packing.log" ;;
