@@ -123,9 +123,10 @@ def main() -> None:
     for r in rows:
         print(f"{r['clip']:52s} {r['frames']:4d} {r['in_view']:7d} " + " ".join(f"{r[k]:12.2f}" for k in keys))
     overall = {k: float(np.mean([r[k] for r in rows])) for k in keys}
-    per240 = float(np.mean([r["seconds"] * 240 / r["frames"] for r in rows]))
+    # Over all frames extracted: a per-clip ratio would scale a 25-frame clip's fixed cost (model, PnP) up 10×.
+    per240 = 240 * sum(r["seconds"] for r in rows) / sum(r["frames"] for r in rows)
     print(f"{'overall (mean of clips)':52s} {'':12s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
-    print(f"seconds per 240-frame clip (detect + fit): {per240:.1f}")
+    print(f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f}")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "overall": overall, "seconds_per_240": per240}, indent=2))
 
