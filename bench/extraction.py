@@ -93,13 +93,13 @@ def main() -> None:
         t0 = time.perf_counter()
         result = extract(robot, detector, made.video, made.meta, settings)
         seconds = time.perf_counter() - t0
-        keep = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
-        keep[:skip] = False
-        px = result.fit.reprojection_px[keep | (np.arange(len(keep)) < skip)]
+        seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
+        px = result.fit.reprojection_px[seen]
+        keep = seen & (np.arange(len(seen)) >= skip)
         return {
             "clip": name,
-            "frames": len(keep),
-            "in_view": int(keep.sum() + skip),
+            "frames": len(seen),
+            "in_view": int(seen.sum()),
             "seconds": seconds,
             "mean_px": float(px.mean()),
             "max_px": float(px.max()),
