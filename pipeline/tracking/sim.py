@@ -156,11 +156,15 @@ class TrackingSim:
             return False
 
     def _torch_stream(self):
-        if self.device.type == "cuda":
-            # Inside a capture, waiting on warp's previous stream would invalidate it (uncaptured work).
-            capturing = torch.cuda.is_current_stream_capturing()
-            return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream()), sync_enter=not capturing)
-        return contextlib.nullcontext()
+        if self.device.type != "cuda":
+            return contextlib.nullcontext()
+        current = torch.cuda.current_stream(self.device)
+        if wp.get_stream(self.wp_device).cuda_stream == current.cuda_stream:
+            # Already on torch's stream, e.g. inside the env's whole-step capture (``capture.py``). Keep
+            # that very wp.Stream: warp finds its open capture by the object (``capture_while``), and a
+            # new wrapper of the same handle would run the solver loop on the host, breaking the capture.
+            return contextlib.nullcontext()
+        return wp.ScopedStream(wp.stream_from_torch(current))
 
     # --- views ------------------------------------------------------------------------------------
     def joint_pos(self) -> torch.Tensor:
