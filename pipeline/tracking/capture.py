@@ -75,8 +75,11 @@ class CapturedStep(Generic[T]):
         for generator in self.generators:
             graph.register_generator_state(generator)
         stream = torch.cuda.Stream(self.device)
+        # Wrapped once, before capturing (registering a stream with warp is no work to capture). This one
+        # object is where warp records the open capture; the sim launches on it (``TrackingSim._torch_stream``).
+        wp_stream = wp.stream_from_torch(stream)
         with torch.cuda.graph(graph, stream=stream):
-            wp_stream = wp.stream_from_torch(stream)
+            # warp joins torch's capture, which torch opens in global mode.
             mode = {"capture_mode": wp.CaptureMode.GLOBAL} if hasattr(wp, "CaptureMode") else {}
             # sync_enter=False: a wait on warp's previous stream would tie the capture to uncaptured work.
             with (
