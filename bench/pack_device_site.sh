@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Pack what bench/gpu_figures.sh needs beyond the GPU image (Python 3.12, torch, numpy, opencv) into
-# .devwheels/c0..cN: a site-packages folder for Python 3.12, xz-compressed (≈ 150 MB instead of 240 MB of
-# wheels) and split into 50 MB parts, one per device call (a call carries at most 64 MiB, tree included).
+# .devwheels/c0..cN: a site-packages folder for Python 3.12, xz-compressed (≈ 290 MB) and split
+# into 50 MB parts, one per device call (a call carries at most 64 MiB, tree included).
 # On the device, after the last part:  cat /tmp/dw/part_* | xz -d | tar x -C /tmp; PYTHONPATH=/tmp/site312
 # (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
 set -euo pipefail
@@ -9,13 +9,10 @@ cd "$(git rev-parse --show-toplevel)"
 work=$(mktemp -d)
 plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64
       --platform manylinux2014_x86_64)
+# Every runtime dependency beyond the GPU image, at the versions of this checkout's venv (bench/device_requirements.py).
+mapfile -t pins < <(.venv/bin/python bench/device_requirements.py)
 python3 -m pip install -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
-  --target "$work/site312" warp-lang==1.19.0 mujoco==4.0.1 mujoco-core==4.0.1 mujoco-warp==4.0.0 \
-  rsl-rl-lib==5.5.1 tensordict==0.15.7 importlib_resources glfw pyopengl GitPython gitdb smmap pyvers orjson \
-  pydantic==2.14.3 pydantic-core==2.50.4 typing-inspection annotated-types ray==2.61.0 jsonschema referencing \
-  rpds-py jsonschema-specifications \
-  fastapi==0.163.2 starlette==1.10.0 annotated-doc uvicorn==0.54.0 sqlalchemy==2.1.9 greenlet alembic==1.20.1 mako \
-  pydantic-settings==2.16.3 python-dotenv structlog==26.1.0 typer==0.29.1 shellingham imageio-ffmpeg==0.8.1
+  --target "$work/site312" "${pins[@]}"
 rm -rf "$work/site312/ray/jars"  # Ray's Java runtime: 35 MB nobody here uses
 # ffmpeg (≈ 50 MB compressed) only goes in its own part, carried where the machine has no ffmpeg of its own
 # (then IMAGEIO_FFMPEG_EXE=/tmp/ffmpeg/ffmpeg-linux-x86_64-*).
