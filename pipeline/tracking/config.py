@@ -79,9 +79,9 @@ class EnvConfig:
     sampling_decay: float = 0.001  # EMA rate of the per-bin failure estimate
     soft_joint_limit: float = 0.9  # share of the joint range beyond which the limit penalty starts
     randomise: bool = True  # reset noise, pushes, friction, mass; off for evaluation
-    # On a GPU, capture the whole step as one CUDA graph. Off by default until measured on a GPU: its first
-    # H100 run failed to capture (fixed since, unmeasured); off, the physics is still one warp graph.
-    cuda_graph: bool = False
+    # On a GPU, capture the whole step as one CUDA graph (H100: 1.7× at 1,024 envs, 1.05× at 4,096, where the
+    # physics dominates; bench/README.md). Off, or off the GPU, the physics alone is one warp graph.
+    cuda_graph: bool = True
 
     def evaluation(self, num_envs: int) -> EnvConfig:
         """Full-length episodes from frame 0: no noise, pushes or randomisation."""
