@@ -83,10 +83,10 @@ def _raw_rate(env: TrackingEnv, steps: int, device: str, spread: float) -> float
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
-def _captured_matches_eager(robot, motion, envs: int, device: str, steps: int = 60) -> float:
+def _captured_matches_eager(robot, motion, base: EnvConfig, envs: int, device: str, steps: int = 60) -> float:
     """Largest observation difference between a captured and an op-by-op env over the same steps
     (deterministic settings: evaluation config, the same actions)."""
-    config = EnvConfig(num_envs=envs).evaluation(envs)
+    config = base.evaluation(envs)
     a, b = (TrackingEnv(robot, [motion], replace(config, cuda_graph=on), device) for on in (True, False))
     g = torch.Generator(device=a.device).manual_seed(0)
     worst = 0.0
@@ -100,24 +100,34 @@ def _captured_matches_eager(robot, motion, envs: int, device: str, steps: int = 
 def throughput(args) -> dict:
     robot = load_robot("go2")
     motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
-    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs, cuda_graph=True), args.device)
+    config = EnvConfig(num_envs=args.envs, solver_iterations=args.solver_iterations,
+                       solver_ls_iterations=args.solver_ls_iterations)  # fmt: skip
+    env = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
     standing = _raw_rate(env, args.steps, args.device, spread=0.0)
     random_targets = _raw_rate(env, args.steps, args.device, spread=0.5)
     raw = max(standing, random_targets)  # the stricter reference for the env's share
     full = _env_rate(env, args.steps, args.device)
-    out = {"envs": args.envs, "raw_env_steps_per_s": raw, "raw_standing": standing,
+    solver = env.sim.mj_model.opt.iterations
+    out = {"envs": args.envs, "solver_iterations": solver, "raw_env_steps_per_s": raw, "raw_standing": standing,
            "raw_random_targets": random_targets, "env_steps_per_s": full, "share_of_raw": full / raw,
            "captured": env.captured}  # fmt: skip
-    line = (f"{args.envs} envs: raw mujoco_warp {standing:,.0f} env-steps/s standing, {random_targets:,.0f} with "
+    line = (f"{args.envs} envs, solver ≤ {solver} iterations: raw mujoco_warp {standing:,.0f} env-steps/s standing, "
+            f"{random_targets:,.0f} with "
             f"random targets (× {env.cfg.decimation} physics steps each); "
             f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of the faster raw")  # fmt: skip
     if args.device == "cuda":
-        eager_env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs, cuda_graph=False), args.device)
+        eager_env = TrackingEnv(robot, [motion], replace(config, cuda_graph=False), args.device)
         eager = _env_rate(eager_env, args.steps, args.device)
-        diff = _captured_matches_eager(robot, motion, min(args.envs, 256), args.device)
-        out.update(eager_env_steps_per_s=eager, captured_vs_eager_max_obs_diff=diff)
+        # The step without its decimated physics: what the env's own tensor work costs (captured, like the full step).
+        no_physics = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
+        no_physics.sim.step = lambda targets: None
+        torch_only = _env_rate(no_physics, args.steps, args.device)
+        diff = _captured_matches_eager(robot, motion, config, min(args.envs, 256), args.device)
+        out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only,
+                   captured_vs_eager_max_obs_diff=diff)  # fmt: skip
         line += (f" ({'one CUDA graph a step' if env.captured else 'capture FAILED'}); op by op {eager:,.0f} "
-                 f"= {100 * eager / raw:.0f} %; captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
+                 f"= {100 * eager / raw:.0f} %; the step without physics {torch_only:,.0f}; "
+                 f"captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
     print(line)
     return out
 
@@ -175,6 +185,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--eval-interval", type=int, default=50)
     parser.add_argument("--minutes", type=float, default=8.0)
+    parser.add_argument("--solver-iterations", type=int, help="constraint-solver cap (default: the model's)")
+    parser.add_argument("--solver-ls-iterations", type=int, help="line-search cap (default: the model's)")
     parser.add_argument("--log-dir", type=Path)
     parser.add_argument("--json", type=Path)
     parser.add_argument(

@@ -49,6 +49,10 @@ class EnvConfig:
     num_envs: int = 4096
     sim_dt: float = 0.005
     decimation: int = 4  # 50 Hz policy
+    # Constraint-solver caps; None keeps the robot model's own (MuJoCo's 100 iterations, 50 line-search).
+    # On a GPU the solver loop runs until the slowest world converges; mjlab's tracking caps it at 10 / 20.
+    solver_iterations: int | None = None
+    solver_ls_iterations: int | None = None
     weights: RewardWeights = field(default_factory=RewardWeights)
     stds: RewardStds = field(default_factory=RewardStds)
     # Terminations (BeyondMimic).

@@ -44,7 +44,8 @@ class TrackingEnv:
         self.device = torch.device(device)
         self.num_envs, self.num_actions = config.num_envs, len(robot.description.joints)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.sim = TrackingSim(robot, config.num_envs, config.sim_dt, config.decimation, device)
+        solver = (config.solver_iterations, config.solver_ls_iterations)
+        self.sim = TrackingSim(robot, config.num_envs, config.sim_dt, config.decimation, device, solver)
         self.ref = ReferenceMotions.build(robot, motions, self.device)
         per = config.num_envs // len(motions)
         self.envs_per_motion = per

@@ -20,7 +20,9 @@ import warp as wp
 from pipeline.robot.model import Robot
 
 
-def pd_model(robot: Robot, sim_dt: float) -> mujoco.MjModel:
+def pd_model(
+    robot: Robot, sim_dt: float, iterations: int | None = None, ls_iterations: int | None = None
+) -> mujoco.MjModel:
     spec = robot.spec.copy()  # already a scene: floor included
     kp, kd = robot.description.kp, robot.description.kd
     by_joint = {a.target: a for a in spec.actuators}
@@ -37,6 +39,10 @@ def pd_model(robot: Robot, sim_dt: float) -> mujoco.MjModel:
             act.forcerange, act.forcelimited = torque, True
         act.ctrllimited = False
     spec.option.timestep = sim_dt
+    if iterations is not None:
+        spec.option.iterations = iterations
+    if ls_iterations is not None:
+        spec.option.ls_iterations = ls_iterations
     return spec.compile()
 
 
@@ -46,14 +52,23 @@ def device_name(device: str) -> str:
 
 
 class TrackingSim:
-    def __init__(self, robot: Robot, num_envs: int, sim_dt: float, decimation: int, device: str = "cpu"):
+    def __init__(
+        self,
+        robot: Robot,
+        num_envs: int,
+        sim_dt: float,
+        decimation: int,
+        device: str = "cpu",
+        solver: tuple[int | None, int | None] = (None, None),
+    ):
+        """``solver``: (iterations, line-search iterations) caps; None keeps the model's."""
         import mujoco_warp as mjw
 
         self.mjw = mjw
         self.robot, self.num_envs, self.decimation = robot, num_envs, decimation
         self.device = torch.device(device)
         self.wp_device = device_name(device)
-        self.mj_model = pd_model(robot, sim_dt)
+        self.mj_model = pd_model(robot, sim_dt, *solver)
         data = mujoco.MjData(self.mj_model)
         data.qpos[:] = robot.state_to_qpos(robot.default_state())
         mujoco.mj_forward(self.mj_model, data)

@@ -23,6 +23,15 @@ def test_a_standing_reference_is_tracked_by_zero_actions(go2, standing):
     assert result.mpjpe_deg < 5.0 and result.mrpe_cm < 5.0 and result.mroe_deg < 3.0, result
 
 
+def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, standing):
+    config = EnvConfig(num_envs=2, solver_iterations=10, solver_ls_iterations=20).evaluation(2)
+    env = TrackingEnv(go2, [standing], config)
+    assert (env.sim.mj_model.opt.iterations, env.sim.mj_model.opt.ls_iterations) == (10, 20)
+    assert (env.sim.model.opt.iterations, env.sim.model.opt.ls_iterations) == (10, 20)
+    (result,) = evaluate(env, [_zero_policy])
+    assert result.success and result.mpjpe_deg < 5.0, result
+
+
 def test_observations_follow_the_recorded_layout(go2, standing):
     env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
     obs = env.get_observations()
