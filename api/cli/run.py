@@ -74,9 +74,9 @@ def run(
     bars = {s.value: progress.add_task(s.value, total=total, note="") for s in STAGES}
     last = 0.0
 
-    def update() -> bool:
+    def update(force: bool = False) -> bool:
         nonlocal last
-        if time.monotonic() - last < 1.0:
+        if not force and time.monotonic() - last < 1.0:
             return False
         last = time.monotonic()
         with services.db.session() as session:
@@ -95,6 +95,7 @@ def run(
     try:
         with progress:
             finished = dispatcher.run(batch_id, should_stop=update)
+            update(force=True)  # the bars' last frame shows the final counts
     except KeyboardInterrupt:
         dispatcher.stop(release=True)
         err.print(
@@ -103,6 +104,5 @@ def run(
         raise typer.Exit(130) from None
     else:
         dispatcher.stop(release=True)
-    update()
     status(batch_id=batch_id, as_json=False, server=None, key=None)
     console.print(f"dataset: {services.dataset.root} ({'finished' if finished else 'stopped early'})")

@@ -18,6 +18,8 @@ def test_run_ends_with_the_funnel_the_reasons_and_the_dataset(tmp_path):
         capture_output=True, text=True, env=env, cwd=REPO, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-2000:]
+    bars = result.stderr.replace("\n", " ")
+    assert "2/2" in bars and "passed 0, rejected 2, failed 0" in bars  # the last frame: final counts
     out = result.stdout
     assert "Gate funnel" in out and "generating" in out
     assert "Why the others did not pass" in out and "cannot play" in out
