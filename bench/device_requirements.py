@@ -13,7 +13,8 @@ IMAGE = ("torch", "numpy", "opencv-python-headless")
 LEFT_OUT = {"transformers", "diffusers", "peft", "accelerate", "ftfy"}
 
 
-def _name(text: str) -> str:
+def dist_name(text: str) -> str:
+    """A distribution name in its normalised form (PEP 503)."""
     return re.sub(r"[-_.]+", "-", text).lower()
 
 
@@ -22,7 +23,7 @@ def _requires(name: str) -> list[str]:
     for req in distribution(name).requires or []:
         if "extra ==" in req:  # optional features: not needed at run time
             continue
-        out.append(_name(re.match(r"[A-Za-z0-9_.\-]+", req).group(0)))
+        out.append(dist_name(re.match(r"[A-Za-z0-9_.\-]+", req).group(0)))
     return out
 
 

@@ -7,7 +7,7 @@ import sys
 from importlib.metadata import packages_distributions
 from pathlib import Path
 
-from bench.device_requirements import closure
+from bench.device_requirements import closure, dist_name
 
 REPO = Path(__file__).resolve().parents[2]
 FIRST_PARTY = {"api", "services", "workers", "pipeline"}
@@ -37,7 +37,7 @@ def test_every_library_the_product_imports_is_a_runtime_dependency():
     for module, where in _imported_modules().items():
         if module in FIRST_PARTY or module in sys.stdlib_module_names or module == "__future__":
             continue
-        dists = {d.lower().replace("_", "-") for d in providers.get(module, [])}
+        dists = {dist_name(d) for d in providers.get(module, [])}
         assert dists, f"{module} (imported in {where}) is not installed at all"
         if not dists & runtime:
             missing[module] = (sorted(dists), str(where))
