@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/tracking.py throughput [--envs 4096] [--device cuda]
     .venv/bin/python bench/tracking.py train [--envs-per-motion 1024] [--minutes 8] [--json out.json]
+    .venv/bin/python bench/tracking.py ops [--device cpu]   # tensor kernels per step, physics aside
 
 `throughput` steps the same PD model and world count (a) raw, mujoco_warp's step × decimation as one
 warp graph, standing and with random PD targets, and (b) through TrackingEnv (observations, rewards,
@@ -21,6 +22,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 import pipeline  # noqa: F401
 from pipeline.generation.choreography import Choreographer
@@ -95,6 +97,36 @@ def _captured_matches_eager(robot, motion, base: EnvConfig, envs: int, device: s
         obs_a, obs_b = a.step(actions)[0]["critic"], b.step(actions)[0]["critic"]
         worst = max(worst, float((obs_a - obs_b).abs().max()))
     return worst
+
+
+class _KernelCount(TorchDispatchMode):
+    """Counts the tensor ops that launch a kernel on a GPU (views and bookkeeping left out)."""
+
+    def __init__(self):
+        super().__init__()
+        self.ops = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        view = any(r.alias_info is not None and not r.alias_info.is_write for r in func._schema.returns)
+        if not view and func.overloadpacket.__name__ not in ("detach", "lift_fresh", "_local_scalar_dense", "empty"):
+            self.ops += 1
+        return func(*args, **(kwargs or {}))
+
+
+def kernel_ops(args) -> dict:
+    """Tensor kernels in one env step, physics left out: on a GPU the step's own cost is roughly these
+    launches (the capture replays them back to back), so this CPU count is a proxy for it."""
+    robot = load_robot("go2")
+    motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
+    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
+    actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
+    env.step(actions)
+    env.sim.step = lambda targets: None
+    count = _KernelCount()
+    with count:
+        env.step(actions)
+    print(f"{count.ops} tensor kernels per env step (physics aside), {args.envs} envs on {args.device}")
+    return {"kernels_per_step": count.ops}
 
 
 def throughput(args) -> dict:
@@ -176,7 +208,7 @@ def train(args) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("what", choices=["throughput", "train"])
+    parser.add_argument("what", choices=["throughput", "train", "ops"])
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=200)
@@ -197,7 +229,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     print(header(args.device), flush=True)
-    result = throughput(args) if args.what == "throughput" else train(args)
+    result = {"throughput": throughput, "train": train, "ops": kernel_ops}[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
 

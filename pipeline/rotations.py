@@ -27,17 +27,13 @@ def conjugate(q: Tensor) -> Tensor:
 
 def multiply(a: Tensor, b: Tensor) -> Tensor:
     """Hamilton product a ⊗ b (apply b first, then a)."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    # In vector form (w, v): ten tensor ops instead of thirty component-wise ones, which matters where a
+    # GPU step is ~1,000 tiny kernels.
+    a, b = torch.broadcast_tensors(a, b)  # views; cross needs equal ranks
+    aw, av, bw, bv = a[..., :1], a[..., 1:], b[..., :1], b[..., 1:]
+    w = aw * bw - (av * bv).sum(dim=-1, keepdim=True)
+    v = aw * bv + bw * av + torch.linalg.cross(av, bv, dim=-1)
+    return torch.cat([w, v], dim=-1)
 
 
 def rotate(q: Tensor, v: Tensor) -> Tensor:

@@ -75,17 +75,28 @@ class TrackingEnv:
         self._action_in = torch.zeros_like(self.actions)  # the step's input, copied in before each step
         self.push_timer = torch.zeros(self.num_envs, device=self.device)
         self._prev_pos, self._prev_quat = self.sim.body_pos().clone(), self.sim.body_quat().clone()
+        c = self.cfg  # the actor's observation noise half-widths, per column of the layout
+        scales = {"reference_anchor_pos_b": c.noise_anchor_pos, "reference_anchor_ori_b": c.noise_anchor_ori,
+                  "base_lin_vel_b": c.noise_lin_vel, "base_ang_vel_b": c.noise_ang_vel,
+                  "joint_pos_rel": c.noise_joint_pos, "joint_vel": c.noise_joint_vel}  # fmt: skip
+        self._noise_width = torch.cat(
+            [torch.full((size,), scales.get(name, 0.0)) for name, size in self.observation_sizes().items()]
+        ).to(self.device)
         self._step = CapturedStep(self._advance, self.device, (self.generator,), enabled=config.cuda_graph)
         self.reset_all()
 
     # --- reference and robot bodies -----------------------------------------------------------
-    def _ref_bodies(self) -> terms.Bodies:
+    def _ref_bodies(self, velocities: bool = True) -> terms.Bodies:
         idx = self.ref.index(self.motion_of, self.frame)
         r = self.ref
+        if not velocities:
+            return terms.Bodies(r.body_pos[idx], r.body_quat[idx])
         return terms.Bodies(r.body_pos[idx], r.body_quat[idx], r.body_lin_vel[idx], r.body_ang_vel[idx])
 
-    def _robot_bodies(self) -> terms.Bodies:
+    def _robot_bodies(self, velocities: bool = True) -> terms.Bodies:
         pos, quat = self.sim.body_pos(), self.sim.body_quat()
+        if not velocities:
+            return terms.Bodies(pos, quat)
         # Body velocities by finite difference over the policy step (reset envs start from rest).
         lin = (pos - self._prev_pos) / self.dt
         ang = rot.log(rot.multiply(quat, rot.conjugate(self._prev_quat))) / self.dt
@@ -162,8 +173,7 @@ class TrackingEnv:
 
     # --- VecEnv -----------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
-        robot, ref = self._robot_bodies(), self._ref_bodies()
-        return self._observations(robot, ref)
+        return self._observations(self._robot_bodies(velocities=False), self._ref_bodies(velocities=False))
 
     def _observations(self, robot: terms.Bodies, ref: terms.Bodies) -> TensorDict:
         idx = self.ref.index(self.motion_of, self.frame)
@@ -181,16 +191,7 @@ class TrackingEnv:
             self.actions.clone(),
         ]
         clean = torch.cat(parts, dim=-1)
-        if self.cfg.noise:
-            c = self.cfg
-            scales = [0, 0, c.noise_anchor_pos, c.noise_anchor_ori, c.noise_lin_vel, c.noise_ang_vel,
-                      c.noise_joint_pos, c.noise_joint_vel, 0]  # fmt: skip
-            width = torch.cat(
-                [torch.full((p.shape[1],), s, device=self.device) for p, s in zip(parts, scales, strict=True)]
-            )
-            policy = clean + self._uniform(*clean.shape, scale=width)
-        else:
-            policy = clean
+        policy = clean + self._uniform(*clean.shape, scale=self._noise_width) if self.cfg.noise else clean
         body_pos, body_ori = terms.bodies_in_anchor_frame(robot, self.anchor)
         critic = torch.cat([clean, body_pos, body_ori], dim=-1)
         return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs])
@@ -218,7 +219,9 @@ class TrackingEnv:
         self.frame += 1
         self.episode_length_buf += 1
         robot, ref = self._robot_bodies(), self._ref_bodies()
-        reward, parts = self._rewards(robot, ref)
+        relative = terms.relative_targets(robot, ref, self.anchor)
+        errors = terms.tracking_errors(robot, ref, self.anchor, relative)
+        reward, parts = self._rewards(errors)
         reasons = terms.terminations(
             robot, ref, self.anchor, self._feet(robot), self._feet(ref), self.end_bodies,
             self.cfg.anchor_height_limit, self.cfg.gravity_limit, self.cfg.end_effector_height_limit,
@@ -229,18 +232,17 @@ class TrackingEnv:
         # Per-env terms and metrics of this step, before any reset (runners slice them per motion).
         self.last_terms = {f"Episode_Reward/{k}": v for k, v in parts.items()}
         self.last_terms.update({f"Termination/{k}": v.float() for k, v in reasons.items()})
-        self.last_metrics = self._metrics(robot, ref)
+        self.last_metrics = self._metrics(robot, relative[0], errors)
         self.last_terminated, self.last_time_out = terminated, time_out & ~terminated
         log = {k: v.mean() for k, v in self.last_terms.items()}
         self.sampler.record(self.motion_of, self.frame, terminated, ended=dones)
         self._reset(dones)
         self._push()
-        obs = self._observations(self._robot_bodies(), self._ref_bodies())
+        obs = self._observations(self._robot_bodies(velocities=False), self._ref_bodies(velocities=False))
         return obs, reward, dones, self.last_time_out, log
 
-    def _rewards(self, robot: terms.Bodies, ref: terms.Bodies) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def _rewards(self, errors: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         w, s = self.cfg.weights, self.cfg.stds
-        errors = terms.tracking_errors(robot, ref, self.anchor)
         parts = {name: getattr(w, name) * terms.kernel(err, getattr(s, name)) for name, err in errors.items()}
         parts["action_rate"] = w.action_rate * ((self.actions - self.last_actions) ** 2).sum(-1)
         parts["joint_limit"] = w.joint_limit * terms.joint_limit_violation(
@@ -250,16 +252,17 @@ class TrackingEnv:
         total = torch.stack(list(parts.values())).sum(0) * self.dt
         return total, parts
 
-    def _metrics(self, robot: terms.Bodies, ref: terms.Bodies) -> dict[str, torch.Tensor]:
-        """Per-env tracking errors: joints (rad), bodies re-anchored (m), root position (m) and orientation (rad)."""
+    def _metrics(
+        self, robot: terms.Bodies, rel_pos: torch.Tensor, errors: dict[str, torch.Tensor]
+    ) -> dict[str, torch.Tensor]:
+        """Per-env tracking errors: joints (rad), bodies re-anchored (m), root position (m) and orientation
+        (rad); the root's are the square roots of the reward's squared errors."""
         idx = self.ref.index(self.motion_of, self.frame)
-        rel_pos, _ = terms.relative_targets(robot, ref, self.anchor)
-        a = self.anchor
         return {
             "joint": (self.ref.joint_pos[idx] - self.sim.joint_pos()).abs().mean(-1),
             "body_pos": (rel_pos - robot.pos).norm(dim=-1).mean(-1),
-            "root_pos": (ref.pos[:, a] - robot.pos[:, a]).norm(dim=-1),
-            "root_ori": rot.angle_between(ref.quat[:, a], robot.quat[:, a]),
+            "root_pos": errors["anchor_pos"].sqrt(),
+            "root_ori": errors["anchor_ori"].sqrt(),
         }
 
     # --- views for several policies ---------------------------------------------------------------

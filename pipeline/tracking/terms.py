@@ -19,8 +19,9 @@ from pipeline import rotations as rot
 class Bodies:
     pos: torch.Tensor  # (N, B, 3)
     quat: torch.Tensor  # (N, B, 4)
-    lin_vel: torch.Tensor  # (N, B, 3)
-    ang_vel: torch.Tensor  # (N, B, 3)
+    # Left out (None) where only poses are needed, as for observations: each is kernels on every step.
+    lin_vel: torch.Tensor | None = None  # (N, B, 3)
+    ang_vel: torch.Tensor | None = None  # (N, B, 3)
 
 
 def kernel(error: torch.Tensor, std: float) -> torch.Tensor:
@@ -44,9 +45,12 @@ def relative_targets(robot: Bodies, ref: Bodies, anchor: int) -> tuple[torch.Ten
     return pos, quat
 
 
-def tracking_errors(robot: Bodies, ref: Bodies, anchor: int) -> dict[str, torch.Tensor]:
-    """Squared errors behind each tracking reward (N,)."""
-    rel_pos, rel_quat = relative_targets(robot, ref, anchor)
+def tracking_errors(
+    robot: Bodies, ref: Bodies, anchor: int, relative: tuple[torch.Tensor, torch.Tensor] | None = None
+) -> dict[str, torch.Tensor]:
+    """Squared errors behind each tracking reward (N,). ``relative``: ``relative_targets`` where the
+    caller has already computed them."""
+    rel_pos, rel_quat = relative if relative is not None else relative_targets(robot, ref, anchor)
     ang_robot = rot.rotate_inverse(robot.quat[:, anchor], robot.ang_vel[:, anchor])
     ang_ref = rot.rotate_inverse(ref.quat[:, anchor], ref.ang_vel[:, anchor])
     return {
