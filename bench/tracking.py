@@ -99,6 +99,12 @@ def _captured_matches_eager(robot, motion, base: EnvConfig, envs: int, device: s
     return worst
 
 
+def _robot_and_dance():
+    """The Go2 and the choreographed clip the throughput figures step."""
+    robot = load_robot("go2")
+    return robot, Choreographer(robot)(parse_prompt("dance"), seed=0).motion
+
+
 class _KernelCount(TorchDispatchMode):
     """Counts the tensor ops that launch a kernel on a GPU (views and bookkeeping left out)."""
 
@@ -116,8 +122,7 @@ class _KernelCount(TorchDispatchMode):
 def kernel_ops(args) -> dict:
     """Tensor kernels in one env step, physics left out: on a GPU the step's own cost is roughly these
     launches (the capture replays them back to back), so this CPU count is a proxy for it."""
-    robot = load_robot("go2")
-    motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
+    robot, motion = _robot_and_dance()
     env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
     actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
     env.step(actions)
@@ -130,8 +135,7 @@ def kernel_ops(args) -> dict:
 
 
 def throughput(args) -> dict:
-    robot = load_robot("go2")
-    motion = Choreographer(robot)(parse_prompt("dance"), seed=0).motion
+    robot, motion = _robot_and_dance()
     config = EnvConfig(num_envs=args.envs, solver_iterations=args.solver_iterations,
                        solver_ls_iterations=args.solver_ls_iterations)  # fmt: skip
     env = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
