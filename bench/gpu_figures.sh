@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking [MINUTES] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS]
+#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -10,10 +10,21 @@ case "$1" in
     # The capture's GPU tests first: training uses the whole-step graph only where they pass.
     if python3 -m pytest -q -p no:cacheprovider -m gpu tests/pipeline/tracking/test_capture.py 2>&1 \
         | tee "$out/capture_tests.log"; then graph=--cuda-graph; else graph=--no-cuda-graph; fi
-    python3 bench/tracking.py throughput --envs 4096 --steps 300 --json "$out/throughput_4096.json" 2>&1 | tee "$out/throughput.log"
+    : > "$out/throughput.log"
+    # Captured step as is, with its arithmetic compiled, and with mjlab's solver caps (on the raw reference too).
+    for variant in plain compile caps; do
+      case $variant in
+        plain) flags=() ;; compile) flags=(--compile) ;;
+        caps) flags=(--compile --solver-iterations 10 --solver-ls-iterations 20) ;;
+      esac
+      python3 bench/tracking.py throughput --envs 4096 --steps 300 "${flags[@]}" \
+        --json "$out/throughput_4096_$variant.json" 2>&1 | tee -a "$out/throughput.log"
+    done
     python3 bench/tracking.py throughput --envs 1024 --steps 300 --json "$out/throughput_1024.json" 2>&1 | tee -a "$out/throughput.log"
-    python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" "$graph" \
-      --json "$out/train.json" 2>&1 | tee "$out/train.log" ;;
+    if [ "${2:-6}" != 0 ]; then
+      python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" "$graph" \
+        --json "$out/train.json" 2>&1 | tee "$out/train.log"
+    fi ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

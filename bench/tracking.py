@@ -137,19 +137,19 @@ def kernel_ops(args) -> dict:
 def throughput(args) -> dict:
     robot, motion = _robot_and_dance()
     config = EnvConfig(num_envs=args.envs, solver_iterations=args.solver_iterations,
-                       solver_ls_iterations=args.solver_ls_iterations)  # fmt: skip
+                       solver_ls_iterations=args.solver_ls_iterations, compile=args.compile)  # fmt: skip
     env = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
     standing = _raw_rate(env, args.steps, args.device, spread=0.0)
     random_targets = _raw_rate(env, args.steps, args.device, spread=0.5)
     raw = max(standing, random_targets)  # the stricter reference for the env's share
     full = _env_rate(env, args.steps, args.device)
     solver = env.sim.mj_model.opt.iterations
-    out = {"envs": args.envs, "solver_iterations": solver, "raw_env_steps_per_s": raw, "raw_standing": standing,
-           "raw_random_targets": random_targets, "env_steps_per_s": full, "share_of_raw": full / raw,
-           "captured": env.captured}  # fmt: skip
-    line = (f"{args.envs} envs, solver ≤ {solver} iterations: raw mujoco_warp {standing:,.0f} env-steps/s standing, "
-            f"{random_targets:,.0f} with "
-            f"random targets (× {env.cfg.decimation} physics steps each); "
+    out = {"envs": args.envs, "solver_iterations": solver, "compile": args.compile, "raw_env_steps_per_s": raw,
+           "raw_standing": standing, "raw_random_targets": random_targets, "env_steps_per_s": full,
+           "share_of_raw": full / raw, "captured": env.captured}  # fmt: skip
+    line = (f"{args.envs} envs, solver ≤ {solver} iterations{', compiled terms' if args.compile else ''}: "
+            f"raw mujoco_warp {standing:,.0f} env-steps/s standing, {random_targets:,.0f} with random "
+            f"targets (× {env.cfg.decimation} physics steps each); "
             f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of the faster raw")  # fmt: skip
     if args.device == "cuda":
         eager_env = TrackingEnv(robot, [motion], replace(config, cuda_graph=False), args.device)
@@ -159,10 +159,13 @@ def throughput(args) -> dict:
         no_physics.sim.step = lambda targets: None
         torch_only = _env_rate(no_physics, args.steps, args.device)
         diff = _captured_matches_eager(robot, motion, config, min(args.envs, 256), args.device)
-        out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only,
+        # Time per env step with and without the physics: the env's own share of its step.
+        own = full / torch_only
+        out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only, own_share_of_step=own,
                    captured_vs_eager_max_obs_diff=diff)  # fmt: skip
         line += (f" ({'one CUDA graph a step' if env.captured else 'capture FAILED'}); op by op {eager:,.0f} "
-                 f"= {100 * eager / raw:.0f} %; the step without physics {torch_only:,.0f}; "
+                 f"= {100 * eager / raw:.0f} %; the step without physics {torch_only:,.0f}, so the env's own "
+                 f"work is {100 * own:.0f} % of its step; "
                  f"captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
     print(line)
     return out
@@ -180,7 +183,7 @@ def train(args) -> dict:
     trainer = TrackingTrainer(
         robot,
         motions,
-        EnvConfig(num_envs=args.envs_per_motion * len(motions), cuda_graph=args.cuda_graph),
+        EnvConfig(num_envs=args.envs_per_motion * len(motions), cuda_graph=args.cuda_graph, compile=args.compile),
         TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=60 * args.minutes),
         device=args.device,
         log_dir=args.log_dir,
@@ -230,6 +233,12 @@ def main() -> None:
         action=argparse.BooleanOptionalAction,
         default=EnvConfig.cuda_graph,
         help="train with the whole env step as one CUDA graph",
+    )
+    parser.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=EnvConfig.compile,
+        help="fuse the env step's arithmetic with torch.compile",
     )
     args = parser.parse_args()
     print(header(args.device), flush=True)

@@ -86,6 +86,9 @@ class EnvConfig:
     # On a GPU, capture the whole step as one CUDA graph (H100: 1.7× at 1,024 envs, 1.05× at 4,096, where the
     # physics dominates; bench/README.md). Off, or off the GPU, the physics alone is one warp graph.
     cuda_graph: bool = True
+    # Fuse the step's deterministic tensor arithmetic with torch.compile (inductor; Triton on a GPU, C++ on
+    # the CPU). Costs a compile per process.
+    compile: bool = False
 
     def evaluation(self, num_envs: int) -> EnvConfig:
         """Full-length episodes from frame 0: no noise, pushes or randomisation."""

@@ -82,6 +82,10 @@ class TrackingEnv:
         self._noise_width = torch.cat(
             [torch.full((size,), scales.get(name, 0.0)) for name, size in self.observation_sizes().items()]
         ).to(self.device)
+        # The step's deterministic arithmetic (≈ 600 of its ≈ 800 kernels) fused by inductor; the draws from
+        # our generator, the resets and the physics stay as they are.
+        fuse = (lambda fn: torch.compile(fn, dynamic=False)) if config.compile else (lambda fn: fn)
+        self._judge, self._clean_observations = fuse(self._judge_eager), fuse(self._clean_observations_eager)
         self._step = CapturedStep(self._advance, self.device, (self.generator,), enabled=config.cuda_graph)
         self.reset_all()
 
@@ -173,9 +177,13 @@ class TrackingEnv:
 
     # --- VecEnv -----------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
-        return self._observations(self._robot_bodies(velocities=False), self._ref_bodies(velocities=False))
+        clean, critic = self._clean_observations()
+        policy = clean + self._uniform(*clean.shape, scale=self._noise_width) if self.cfg.noise else clean
+        return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs])
 
-    def _observations(self, robot: terms.Bodies, ref: terms.Bodies) -> TensorDict:
+    def _clean_observations_eager(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The actor's observations before noise, and the critic's."""
+        robot, ref = self._robot_bodies(velocities=False), self._ref_bodies(velocities=False)
         idx = self.ref.index(self.motion_of, self.frame)
         anchor_pos, anchor_ori = terms.anchor_in_robot_frame(robot, ref, self.anchor)
         root_q = robot.quat[:, self.anchor]
@@ -185,16 +193,14 @@ class TrackingEnv:
             anchor_pos,
             anchor_ori,
             rot.rotate_inverse(root_q, self.sim.root_lin_vel_world()),
-            self.sim.root_ang_vel_body().clone(),
+            self.sim.root_ang_vel_body(),
             self.sim.joint_pos() - self.default_joint_pos,
-            self.sim.joint_vel().clone(),
-            self.actions.clone(),
+            self.sim.joint_vel(),
+            self.actions,
         ]
         clean = torch.cat(parts, dim=-1)
-        policy = clean + self._uniform(*clean.shape, scale=self._noise_width) if self.cfg.noise else clean
         body_pos, body_ori = terms.bodies_in_anchor_frame(robot, self.anchor)
-        critic = torch.cat([clean, body_pos, body_ori], dim=-1)
-        return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs])
+        return clean, torch.cat([clean, body_pos, body_ori], dim=-1)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         self._action_in.copy_(actions.detach())
@@ -218,6 +224,17 @@ class TrackingEnv:
         self.sim.step(self.default_joint_pos + self.action_scale * self.actions)
         self.frame += 1
         self.episode_length_buf += 1
+        reward, self.last_terms, self.last_metrics, terminated, time_out, log = self._judge()
+        dones = terminated | time_out
+        self.last_terminated, self.last_time_out = terminated, time_out & ~terminated
+        self.sampler.record(self.motion_of, self.frame, terminated, ended=dones)
+        self._reset(dones)
+        self._push()
+        return self.get_observations(), reward, dones, self.last_time_out, log
+
+    def _judge_eager(self) -> tuple[torch.Tensor, dict, dict, torch.Tensor, torch.Tensor, dict]:
+        """The physics' outcome against the reference: reward, per-env terms (runners slice them per
+        motion) and metrics, terminations, time-outs, and the terms' means for the log."""
         robot, ref = self._robot_bodies(), self._ref_bodies()
         relative = terms.relative_targets(robot, ref, self.anchor)
         errors = terms.tracking_errors(robot, ref, self.anchor, relative)
@@ -228,18 +245,10 @@ class TrackingEnv:
         )  # fmt: skip
         terminated = reasons["anchor_height"] | reasons["orientation"] | reasons["end_effector"]
         time_out = self.frame >= self.ref.length[self.motion_of] - 1
-        dones = terminated | time_out
-        # Per-env terms and metrics of this step, before any reset (runners slice them per motion).
-        self.last_terms = {f"Episode_Reward/{k}": v for k, v in parts.items()}
-        self.last_terms.update({f"Termination/{k}": v.float() for k, v in reasons.items()})
-        self.last_metrics = self._metrics(robot, relative[0], errors)
-        self.last_terminated, self.last_time_out = terminated, time_out & ~terminated
-        log = {k: v.mean() for k, v in self.last_terms.items()}
-        self.sampler.record(self.motion_of, self.frame, terminated, ended=dones)
-        self._reset(dones)
-        self._push()
-        obs = self._observations(self._robot_bodies(velocities=False), self._ref_bodies(velocities=False))
-        return obs, reward, dones, self.last_time_out, log
+        per_env = {f"Episode_Reward/{k}": v for k, v in parts.items()}
+        per_env.update({f"Termination/{k}": v.float() for k, v in reasons.items()})
+        log = {k: v.mean() for k, v in per_env.items()}
+        return reward, per_env, self._metrics(robot, relative[0], errors), terminated, time_out, log
 
     def _rewards(self, errors: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         w, s = self.cfg.weights, self.cfg.stds

@@ -34,10 +34,12 @@ def _falling(standing: Motion) -> Motion:
 
 @pytest.mark.gpu
 @cuda
-def test_the_captured_step_matches_the_op_by_op_step(go2, standing):
+@pytest.mark.parametrize("compiled", [False, True], ids=["graph", "graph+compile"])
+def test_the_captured_step_matches_the_op_by_op_step(go2, standing, compiled):
     motions = [standing, _falling(standing)]
     config = EnvConfig(num_envs=64).evaluation(64)
-    captured, eager = (TrackingEnv(go2, motions, replace(config, cuda_graph=on), "cuda") for on in (True, False))
+    captured = TrackingEnv(go2, motions, replace(config, cuda_graph=True, compile=compiled), "cuda")
+    eager = TrackingEnv(go2, motions, replace(config, cuda_graph=False), "cuda")
     g = torch.Generator(device="cuda").manual_seed(0)
     resets = 0
     for _ in range(40):

@@ -151,3 +151,25 @@ def test_a_step_works_in_place_so_that_one_cuda_graph_can_replay_it(go2, standin
         resets += int(dones.sum())
     assert resets > 0
     assert _held_tensors(env) == before
+
+
+def test_a_compiled_step_matches_the_op_by_op_step(go2, standing):
+    # torch.compile fuses the rewards, terminations, metrics and observations; the draws and resets stay
+    # eager, so with one seed both envs see the same randomisation and must agree step for step.
+    high = standing.states.copy()
+    high[8:, 2] += 1.0  # terminations and resets within the compared steps
+    motion = Motion(high, 50.0, name="high")
+    fused, eager = (TrackingEnv(go2, [motion], EnvConfig(num_envs=4, compile=on), seed=3) for on in (True, False))
+    g = torch.Generator().manual_seed(0)
+    resets = 0
+    for _ in range(14):
+        actions = torch.randn(4, 12, generator=g) * 0.3
+        (obs_f, rew_f, done_f, extras_f), (obs_e, rew_e, done_e, extras_e) = fused.step(actions), eager.step(actions)
+        torch.testing.assert_close(obs_f["critic"], obs_e["critic"], atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(obs_f["policy"], obs_e["policy"], atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(rew_f, rew_e, atol=1e-5, rtol=1e-4)
+        assert torch.equal(done_f, done_e) and torch.equal(extras_f["time_outs"], extras_e["time_outs"])
+        for key in eager.last_metrics:
+            torch.testing.assert_close(fused.last_metrics[key], eager.last_metrics[key], atol=1e-5, rtol=1e-4)
+        resets += int(done_e.sum())
+    assert resets > 0
