@@ -63,6 +63,26 @@ def _env_rate(env: TrackingEnv, steps: int, device: str) -> float:
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
+def _physics_rate_inside(env: TrackingEnv, steps: int) -> tuple[float, float]:
+    """Op-by-op env steps on CUDA, with CUDA events around each step's physics: the env's rate, and the
+    rate of raw mujoco_warp stepping the very states, targets and randomisation the env gives it."""
+    step, spans = env.sim.step, []
+
+    def timed(targets: torch.Tensor) -> None:
+        start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+        start.record()
+        step(targets)
+        end.record()
+        spans.append((start, end))
+
+    env.sim.step = timed
+    rate = _env_rate(env, steps, "cuda")
+    torch.cuda.synchronize()
+    physics_s = sum(a.elapsed_time(b) for a, b in spans[-steps:]) / 1000
+    env.sim.step = step
+    return rate, steps * env.num_envs / physics_s
+
+
 def _raw_rate(env: TrackingEnv, steps: int, device: str, spread: float) -> float:
     """mujoco_warp alone: the decimated physics as one warp graph, PD targets about the default pose with
     ``spread`` like the env's random actions (falls and contacts cost work), no resets."""
@@ -153,7 +173,7 @@ def throughput(args) -> dict:
             f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of the faster raw")  # fmt: skip
     if args.device == "cuda":
         eager_env = TrackingEnv(robot, [motion], replace(config, cuda_graph=False), args.device)
-        eager = _env_rate(eager_env, args.steps, args.device)
+        eager, inside = _physics_rate_inside(eager_env, args.steps)
         # The step without its decimated physics: what the env's own tensor work costs (captured, like the full step).
         no_physics = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
         no_physics.sim.step = lambda targets: None
@@ -162,10 +182,12 @@ def throughput(args) -> dict:
         # Time per env step with and without the physics: the env's own share of its step.
         own = full / torch_only
         out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only, own_share_of_step=own,
+                   raw_in_env_states=inside, share_of_raw_in_env_states=full / inside,
                    captured_vs_eager_max_obs_diff=diff)  # fmt: skip
         line += (f" ({'one CUDA graph a step' if env.captured else 'capture FAILED'}); op by op {eager:,.0f} "
                  f"= {100 * eager / raw:.0f} %; the step without physics {torch_only:,.0f}, so the env's own "
-                 f"work is {100 * own:.0f} % of its step; "
+                 f"work is {100 * own:.0f} % of its step; raw mujoco_warp in the env's own states (CUDA events "
+                 f"about the physics, op by op) {inside:,.0f}, so TrackingEnv = {100 * full / inside:.0f} % of it; "
                  f"captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
     print(line)
     return out

@@ -28,6 +28,8 @@ def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, s
     env = TrackingEnv(go2, [standing], config)
     assert (env.sim.mj_model.opt.iterations, env.sim.mj_model.opt.ls_iterations) == (10, 20)
     assert (env.sim.model.opt.iterations, env.sim.model.opt.ls_iterations) == (10, 20)
+    capped = env.sim.mjw.OverflowType.ITERATIONS | env.sim.mjw.OverflowType.LS_ITERATIONS
+    assert not env.sim.model.opt.warn_overflow & capped  # reaching a chosen cap prints nothing
     (result,) = evaluate(env, [_zero_policy])
     assert result.success and result.mpjpe_deg < 5.0, result
 
