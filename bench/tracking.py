@@ -205,7 +205,13 @@ def train(args) -> dict:
     trainer = TrackingTrainer(
         robot,
         motions,
-        EnvConfig(num_envs=args.envs_per_motion * len(motions), cuda_graph=args.cuda_graph, compile=args.compile),
+        EnvConfig(
+            num_envs=args.envs_per_motion * len(motions),
+            cuda_graph=args.cuda_graph,
+            compile=args.compile,
+            solver_iterations=args.solver_iterations,
+            solver_ls_iterations=args.solver_ls_iterations,
+        ),
         TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=60 * args.minutes),
         device=args.device,
         log_dir=args.log_dir,
