@@ -49,10 +49,11 @@ class EnvConfig:
     num_envs: int = 4096
     sim_dt: float = 0.005
     decimation: int = 4  # 50 Hz policy
-    # Constraint-solver caps; None keeps the robot model's own (MuJoCo's 100 iterations, 50 line-search).
-    # On a GPU the solver loop runs until the slowest world converges; mjlab's tracking caps it at 10 / 20.
-    solver_iterations: int | None = None
-    solver_ls_iterations: int | None = None
+    # Constraint-solver caps, mjlab's for tracking; None keeps the robot model's own (MuJoCo's 100 iterations,
+    # 50 line-search). On a GPU the solver loop runs until the slowest world converges: the caps give the env
+    # 1.2× at 4,096 envs on an H100 (bench/README.md).
+    solver_iterations: int | None = 10
+    solver_ls_iterations: int | None = 20
     weights: RewardWeights = field(default_factory=RewardWeights)
     stds: RewardStds = field(default_factory=RewardStds)
     # Terminations (BeyondMimic).
