@@ -11,11 +11,12 @@ case "$1" in
     if python3 -m pytest -q -p no:cacheprovider -m gpu tests/pipeline/tracking/test_capture.py 2>&1 \
         | tee "$out/capture_tests.log"; then graph=--cuda-graph; else graph=--no-cuda-graph; fi
     : > "$out/throughput.log"
-    # Captured step as is, with its arithmetic compiled, and with mjlab's solver caps (on the raw reference too).
-    for variant in plain compile caps; do
+    # The captured step with the default solver caps (mjlab's 10 / 20, on the raw reference too), with its
+    # arithmetic compiled as well, and with MuJoCo's own limits (100 / 50).
+    for variant in default compile uncapped; do
       case $variant in
-        plain) flags=() ;; compile) flags=(--compile) ;;
-        caps) flags=(--compile --solver-iterations 10 --solver-ls-iterations 20) ;;
+        default) flags=() ;; compile) flags=(--compile) ;;
+        uncapped) flags=(--solver-iterations 100 --solver-ls-iterations 50) ;;
       esac
       python3 bench/tracking.py throughput --envs 4096 --steps 300 "${flags[@]}" \
         --json "$out/throughput_4096_$variant.json" 2>&1 | tee -a "$out/throughput.log"

@@ -252,8 +252,9 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--eval-interval", type=int, default=50)
     parser.add_argument("--minutes", type=float, default=8.0)
-    parser.add_argument("--solver-iterations", type=int, help="constraint-solver cap (default: the model's)")
-    parser.add_argument("--solver-ls-iterations", type=int, help="line-search cap (default: the model's)")
+    # MuJoCo's own limits are 100 / 50.
+    parser.add_argument("--solver-iterations", type=int, default=EnvConfig.solver_iterations, help="solver cap")
+    parser.add_argument("--solver-ls-iterations", type=int, default=EnvConfig.solver_ls_iterations, help="line search")
     parser.add_argument("--log-dir", type=Path)
     parser.add_argument("--json", type=Path)
     parser.add_argument(
