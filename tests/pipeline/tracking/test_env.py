@@ -162,6 +162,7 @@ def test_a_compiled_step_matches_the_op_by_op_step(go2, standing):
     high[8:, 2] += 1.0  # terminations and resets within the compared steps
     motion = Motion(high, 50.0, name="high")
     fused, eager = (TrackingEnv(go2, [motion], EnvConfig(num_envs=4, compile=on), seed=3) for on in (True, False))
+    assert fused._judge is not fused._judge_eager and eager._judge == eager._judge_eager
     g = torch.Generator().manual_seed(0)
     resets = 0
     for _ in range(14):
