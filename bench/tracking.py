@@ -155,41 +155,44 @@ def kernel_ops(args) -> dict:
 
 
 def throughput(args) -> dict:
+    """Prints each figure as it is measured (a lent machine can be taken back mid-run)."""
     robot, motion = _robot_and_dance()
     config = EnvConfig(num_envs=args.envs, solver_iterations=args.solver_iterations,
                        solver_ls_iterations=args.solver_ls_iterations, compile=args.compile)  # fmt: skip
     env = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
+    solver = env.sim.mj_model.opt.iterations
+    print(f"{args.envs} envs, solver ≤ {solver} iterations{', compiled terms' if args.compile else ''}, "
+          f"× {env.cfg.decimation} physics steps an env step", flush=True)  # fmt: skip
     standing = _raw_rate(env, args.steps, args.device, spread=0.0)
     random_targets = _raw_rate(env, args.steps, args.device, spread=0.5)
+    print(f"  raw mujoco_warp: {standing:,.0f} env-steps/s standing, {random_targets:,.0f} with random targets",
+          flush=True)  # fmt: skip
     raw = max(standing, random_targets)  # the stricter reference for the env's share
     full = _env_rate(env, args.steps, args.device)
-    solver = env.sim.mj_model.opt.iterations
+    step_kind = "one CUDA graph a step" if env.captured else "no capture" if args.device != "cuda" else "capture FAILED"
+    print(f"  TrackingEnv ({step_kind}): {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of raw standing, "
+          f"{100 * full / random_targets:.0f} % of raw with random targets", flush=True)  # fmt: skip
     out = {"envs": args.envs, "solver_iterations": solver, "compile": args.compile, "raw_env_steps_per_s": raw,
            "raw_standing": standing, "raw_random_targets": random_targets, "env_steps_per_s": full,
            "share_of_raw": full / raw, "captured": env.captured}  # fmt: skip
-    line = (f"{args.envs} envs, solver ≤ {solver} iterations{', compiled terms' if args.compile else ''}: "
-            f"raw mujoco_warp {standing:,.0f} env-steps/s standing, {random_targets:,.0f} with random "
-            f"targets (× {env.cfg.decimation} physics steps each); "
-            f"TrackingEnv {full:,.0f} env-steps/s = {100 * full / raw:.0f} % of the faster raw")  # fmt: skip
-    if args.device == "cuda":
-        eager_env = TrackingEnv(robot, [motion], replace(config, cuda_graph=False), args.device)
-        eager, inside = _physics_rate_inside(eager_env, args.steps)
-        # The step without its decimated physics: what the env's own tensor work costs (captured, like the full step).
-        no_physics = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
-        no_physics.sim.step = lambda targets: None
-        torch_only = _env_rate(no_physics, args.steps, args.device)
-        diff = _captured_matches_eager(robot, motion, config, min(args.envs, 256), args.device)
-        # Time per env step with and without the physics: the env's own share of its step.
-        own = full / torch_only
-        out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only, own_share_of_step=own,
-                   raw_in_env_states=inside, share_of_raw_in_env_states=full / inside,
-                   captured_vs_eager_max_obs_diff=diff)  # fmt: skip
-        line += (f" ({'one CUDA graph a step' if env.captured else 'capture FAILED'}); op by op {eager:,.0f} "
-                 f"= {100 * eager / raw:.0f} %; the step without physics {torch_only:,.0f}, so the env's own "
-                 f"work is {100 * own:.0f} % of its step; raw mujoco_warp in the env's own states (CUDA events "
-                 f"about the physics, op by op) {inside:,.0f}, so TrackingEnv = {100 * full / inside:.0f} % of it; "
-                 f"captured vs op-by-op observations differ by ≤ {diff:.2e}")  # fmt: skip
-    print(line)
+    if args.device != "cuda":
+        return out
+    eager_env = TrackingEnv(robot, [motion], replace(config, cuda_graph=False), args.device)
+    eager, inside = _physics_rate_inside(eager_env, args.steps)
+    print(f"  op by op: {eager:,.0f} env-steps/s; raw mujoco_warp in the env's own states (CUDA events about its "
+          f"physics) {inside:,.0f}, so TrackingEnv = {100 * full / inside:.0f} % of it", flush=True)  # fmt: skip
+    # The step without its decimated physics: what the env's own tensor work costs (captured, like the full step).
+    no_physics = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
+    no_physics.sim.step = lambda targets: None
+    torch_only = _env_rate(no_physics, args.steps, args.device)
+    own = full / torch_only  # time per env step without the physics over the time with it
+    print(f"  the step without physics: {torch_only:,.0f} env-steps/s, so the env's own work is {100 * own:.0f} % "
+          f"of its step", flush=True)  # fmt: skip
+    diff = _captured_matches_eager(robot, motion, config, min(args.envs, 256), args.device)
+    print(f"  captured vs op-by-op observations differ by ≤ {diff:.2e}", flush=True)
+    out.update(eager_env_steps_per_s=eager, no_physics_env_steps_per_s=torch_only, own_share_of_step=own,
+               raw_in_env_states=inside, share_of_raw_in_env_states=full / inside,
+               captured_vs_eager_max_obs_diff=diff)  # fmt: skip
     return out
 
 
