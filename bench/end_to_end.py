@@ -1,7 +1,10 @@
 """End-to-end throughput of the whole pipeline on the embedded defaults (`unimo run`), and where the
 time goes: motions per hour (wall clock) and each stage's share of the summed stage-run time.
 
-    .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--settings batch.json] [--json out.json]
+    .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--settings F.json] [--deadline S] [--json out.json]
+
+With --deadline the run is interrupted (as Ctrl-C would) after S seconds and the figures cover the motions
+that had ended by then, so a machine lent for a fixed time still yields a figure.
 
 On a GPU host, give the GPU stages their share with UNIMO_STAGE_RESOURCES (bench/gpu_figures.sh e2e).
 """
@@ -12,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -21,12 +25,15 @@ from pathlib import Path
 
 from sqlalchemy import create_engine, text
 
+from services.lifecycle import TERMINAL
+
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--prompts", type=int, default=4)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--settings", type=Path, help="batch settings (stage settings such as tracking envs)")
+    parser.add_argument("--deadline", type=float, help="interrupt the run after this many seconds")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     repo = Path(__file__).resolve().parents[1]
@@ -38,30 +45,42 @@ def main() -> None:
         cmd = [sys.executable, "-m", "api.cli.main", "run", "--prompts", str(args.prompts)]
         cmd += (["--quick"] if args.quick else []) + (["--settings", str(args.settings)] if args.settings else [])
         t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, cwd=repo)
-        wall = time.perf_counter() - t0
+        run = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, cwd=repo)
+        try:
+            run.wait(timeout=args.deadline)
+            wall = time.perf_counter() - t0
+            if run.returncode != 0:
+                sys.exit(f"unimo run failed with exit status {run.returncode}")
+        except subprocess.TimeoutExpired:
+            wall = time.perf_counter() - t0
+            run.send_signal(signal.SIGINT)  # `unimo run` stops its dispatcher and keeps the batch's state
+            run.wait()
         engine = create_engine(f"sqlite:///{home}/unimo.db")
         with engine.connect() as conn:
             runs = conn.execute(text("SELECT stage, started_at, finished_at FROM stage_runs")).all()
             states = dict(conn.execute(text("SELECT state, count(*) FROM motions GROUP BY state")).all())
         engine.dispose()
+    ended = sum(n for state, n in states.items() if state in TERMINAL)
     busy: dict[str, float] = defaultdict(float)
     for stage, started, finished in runs:
         if started and finished:
             busy[stage] += (_t(finished) - _t(started)).total_seconds()
     total = sum(busy.values())
     motions = sum(states.values())
+    cut = f", stopped at the {args.deadline:.0f} s deadline with {ended} ended" if ended < motions else ""
     settings = ("quick" if args.quick else "default") + (f" + {args.settings.name}" if args.settings else "")
     card = _card()
     print(f"machine {platform.node()} ({os.cpu_count()} CPUs{', ' + card if card else ''}), commit {commit}, "
           f"{settings} settings, stage resources {os.environ.get('UNIMO_STAGE_RESOURCES', 'default')}")  # fmt: skip
 
-    print(f"{motions} motions ({states}) in {wall:.0f} s wall: {3600 * motions / wall:.0f} motions/hour")
+    print(f"{motions} motions ({states}) in {wall:.0f} s wall{cut}: {3600 * ended / wall:.0f} motions/hour")
     for stage, seconds in sorted(busy.items(), key=lambda kv: -kv[1]):
         print(f"  {stage:15s} {seconds:7.1f} s  {100 * seconds / total:5.1f} %")
     if args.json:
         args.json.write_text(
-            json.dumps({"wall_s": wall, "states": states, "stage_seconds": busy, "card": card}, indent=2)
+            json.dumps(
+                {"wall_s": wall, "states": states, "ended": ended, "stage_seconds": busy, "card": card}, indent=2
+            )
         )
 
 

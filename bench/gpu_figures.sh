@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS]
+#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -29,8 +29,8 @@ case "$1" in
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'
-    python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json --json "$out/e2e.json" \
-      2>&1 | tee "$out/e2e.log" ;;
+    python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json ${3:+--deadline "$3"} \
+      --json "$out/e2e.json" 2>&1 | tee "$out/e2e.log" ;;
   scaling)
     # Several GPUs of one host (#10): one tracking actor per GPU, 1 → all GPUs; NVLink multicast stays off.
     export NCCL_NVLS_ENABLE=0
