@@ -54,7 +54,11 @@ def main() -> None:
         except subprocess.TimeoutExpired:
             wall = time.perf_counter() - t0
             run.send_signal(signal.SIGINT)  # `unimo run` stops its dispatcher and keeps the batch's state
-            run.wait()
+            try:
+                run.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                run.kill()  # the database keeps what had ended; the figures need nothing else
+                run.wait()
         engine = create_engine(f"sqlite:///{home}/unimo.db")
         with engine.connect() as conn:
             runs = conn.execute(text("SELECT stage, started_at, finished_at FROM stage_runs")).all()
