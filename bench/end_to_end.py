@@ -46,13 +46,14 @@ def main() -> None:
         cmd += (["--quick"] if args.quick else []) + (["--settings", str(args.settings)] if args.settings else [])
         t0 = time.perf_counter()
         run = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, cwd=repo)
+        interrupted = False
         try:
             run.wait(timeout=args.deadline)
             wall = time.perf_counter() - t0
             if run.returncode != 0:
                 sys.exit(f"unimo run failed with exit status {run.returncode}")
         except subprocess.TimeoutExpired:
-            wall = time.perf_counter() - t0
+            wall, interrupted = time.perf_counter() - t0, True
             run.send_signal(signal.SIGINT)  # `unimo run` stops its dispatcher and keeps the batch's state
             try:
                 run.wait(timeout=60)
@@ -71,7 +72,7 @@ def main() -> None:
             busy[stage] += (_t(finished) - _t(started)).total_seconds()
     total = sum(busy.values())
     motions = sum(states.values())
-    cut = f", stopped at the {args.deadline:.0f} s deadline with {ended} ended" if ended < motions else ""
+    cut = f", stopped at the {args.deadline:.0f} s deadline with {ended} ended" if interrupted else ""
     settings = ("quick" if args.quick else "default") + (f" + {args.settings.name}" if args.settings else "")
     card = _card()
     print(f"machine {platform.node()} ({os.cpu_count()} CPUs{', ' + card if card else ''}), commit {commit}, "
