@@ -75,10 +75,11 @@ class TrackingSim:
         with wp.ScopedDevice(self.wp_device):
             self.model = mjw.put_model(self.mj_model, batch_sizes={"geom_friction": num_envs, "body_mass": num_envs})
             self.data = mjw.put_data(self.mj_model, data, nworld=num_envs, nconmax=64, njmax=320)
-        if solver != (None, None):
-            # A chosen cap is meant to be reached: no device printf each time a world stops at it.
-            capped = mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
-            self.model.opt.warn_overflow = int(self.model.opt.warn_overflow) & ~int(capped)
+        # A chosen cap is meant to be reached: no device printf each time a world stops at it. A model's own
+        # limit keeps its warning.
+        kinds = (mjw.OverflowType.ITERATIONS, mjw.OverflowType.LS_ITERATIONS)
+        capped = sum(int(kind) for kind, cap in zip(kinds, solver, strict=True) if cap is not None)
+        self.model.opt.warn_overflow = int(self.model.opt.warn_overflow) & ~capped
         t = wp.to_torch
         self.qpos, self.qvel, self.ctrl = t(self.data.qpos), t(self.data.qvel), t(self.data.ctrl)
         self.xpos, self.xquat = t(self.data.xpos), t(self.data.xquat)

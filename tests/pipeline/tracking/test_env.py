@@ -34,6 +34,12 @@ def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, s
     assert result.success and result.mpjpe_deg < 5.0, result
 
 
+def test_only_the_chosen_solver_cap_is_silenced(go2, standing):
+    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2, solver_iterations=10, solver_ls_iterations=None))
+    warned, kinds = env.sim.model.opt.warn_overflow, env.sim.mjw.OverflowType
+    assert not warned & kinds.ITERATIONS and warned & kinds.LS_ITERATIONS  # the model's own line-search limit
+
+
 def test_observations_follow_the_recorded_layout(go2, standing):
     env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
     obs = env.get_observations()
