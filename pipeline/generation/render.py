@@ -19,10 +19,16 @@ from pipeline.robot.scene import CANONICAL_CAMERA, add_camera
 def _check_offscreen_backend() -> None:
     from mujoco.rendering.classic import gl_context
 
-    if not getattr(gl_context, "_MUJOCO_GL", "x"):
+    backend = getattr(gl_context, "_MUJOCO_GL", "x")
+    if not backend:
         raise RuntimeError(
             "mujoco was imported before MUJOCO_GL was set, so it has no offscreen OpenGL: import pipeline "
             "first or run with MUJOCO_GL=egl (or osmesa)"
+        )
+    if backend in ("disable", "disabled", "off", "false", "0"):
+        raise RuntimeError(
+            f"MUJOCO_GL={backend}: no offscreen OpenGL to render with; install libegl1 (or libosmesa6), "
+            "or set MUJOCO_GL=egl (or osmesa)"
         )
 
 
