@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import FastAPI
-from fastapi.responses import FileResponse
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -61,6 +62,18 @@ class _TooLarge(Exception):
     pass
 
 
+async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """422 naming each problem's path (``settings.stages.tracking.iteratoins``), never echoing the input:
+    a refused body may hold a secret."""
+    detail = []
+    for error in exc.errors():
+        loc = [str(part) for part in error.get("loc", ())]
+        where = loc[1:] if loc and loc[0] in ("body", "query", "path", "header") else loc
+        message = "unknown setting" if error.get("type") == "extra_forbidden" else str(error.get("msg", "invalid"))
+        detail.append({"loc": loc, "path": ".".join(where), "msg": message, "type": error.get("type", "")})
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
 def create_app(services: Services) -> FastAPI:
     app = FastAPI(
         title="unimo",
@@ -69,6 +82,7 @@ def create_app(services: Services) -> FastAPI:
         "through generation, extraction and the gates, download artifacts and the dataset.",
     )
     app.state.services = services
+    app.add_exception_handler(RequestValidationError, validation_error)  # type: ignore[arg-type]
     for router in (batches.router, motions.router, artifacts.router, stats.router, dataset.router, health.router):
         app.include_router(router, prefix="/api/v1")
     app.mount("/static", StaticFiles(directory=DASHBOARD_DIR / "static"), name="static")

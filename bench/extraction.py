@@ -85,13 +85,13 @@ def main() -> None:
     )
     robot = load_robot("go2")
     detector = KeypointDetector(args.model, device=args.device)
-    settings = FitSettings(device=args.device)
+    settings = FitSettings()
     rows = []
 
     def measure(name: str, made, truth: Motion, skip: int) -> dict:
         """Extract one clip and compare it with its truth over the frames in view after the first `skip`."""
         t0 = time.perf_counter()
-        result = extract(robot, detector, made.video, made.meta, settings)
+        result = extract(robot, detector, made.video, made.meta, settings, args.device)
         seconds = time.perf_counter() - t0
         seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
         px = result.fit.reprojection_px[seen]

@@ -36,7 +36,7 @@ class Packer:
         robot = load_robot("go2")
         motions = [Choreographer(robot)(parse_prompt(t), seed=0).motion for t in texts]
         config = TrainConfig(max_iterations=iterations, eval_interval=10**9, success_streak=10**9)
-        trainer = TrackingTrainer(robot, motions, EnvConfig(num_envs=envs * len(motions)), config, device)
+        trainer = TrackingTrainer(robot, motions, EnvConfig(envs_per_motion=envs), config, device)
         t0 = time.perf_counter()
         trainer.train()
         return time.perf_counter() - t0

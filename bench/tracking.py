@@ -143,7 +143,7 @@ def kernel_ops(args) -> dict:
     """Tensor kernels in one env step, physics left out: on a GPU the step's own cost is roughly these
     launches (the capture replays them back to back), so this CPU count is a proxy for it."""
     robot, motion = _robot_and_dance()
-    env = TrackingEnv(robot, [motion], EnvConfig(num_envs=args.envs), args.device)
+    env = TrackingEnv(robot, [motion], EnvConfig(envs_per_motion=args.envs), args.device)
     actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
     env.step(actions)
     env.sim.step = lambda targets: None
@@ -157,7 +157,7 @@ def kernel_ops(args) -> dict:
 def throughput(args) -> dict:
     """Prints each figure as it is measured (a lent machine can be taken back mid-run)."""
     robot, motion = _robot_and_dance()
-    config = EnvConfig(num_envs=args.envs, solver_iterations=args.solver_iterations,
+    config = EnvConfig(envs_per_motion=args.envs, solver_iterations=args.solver_iterations,
                        solver_ls_iterations=args.solver_ls_iterations, compile=args.compile)  # fmt: skip
     env = TrackingEnv(robot, [motion], replace(config, cuda_graph=True), args.device)
     solver = env.sim.mj_model.opt.iterations
@@ -209,7 +209,7 @@ def train(args) -> dict:
         robot,
         motions,
         EnvConfig(
-            num_envs=args.envs_per_motion * len(motions),
+            envs_per_motion=args.envs_per_motion,
             cuda_graph=args.cuda_graph,
             compile=args.compile,
             solver_iterations=args.solver_iterations,

@@ -2,6 +2,8 @@
 
 Shared by the prompt proposer and the VLM screening judge: slow, failing (429/5xx) or malformed replies
 are retried with exponential backoff; a refusal (other 4xx) or running out of tries is a clear error.
+Errors are short and fixed in form (status code, exception class): they are recorded and shown, so they
+never echo a reply's body or the endpoint's address.
 """
 
 from __future__ import annotations
@@ -59,20 +61,20 @@ class ChatClient:
                     response = client.post("/chat/completions", json=body, headers=headers)
                 return _parse(response, parse)
             except (httpx.TimeoutException, httpx.TransportError) as exc:
-                last = f"{type(exc).__name__}: {exc}"
+                last = type(exc).__name__
             except _Retryable as exc:
                 last = str(exc)
-        raise ChatError(f"chat endpoint {self.base_url} failed after {self.retries + 1} tries: {last}")
+        raise ChatError(f"chat endpoint failed after {self.retries + 1} tries: {last}")
 
 
 def _parse(response: httpx.Response, parse: Callable[[Any], T]) -> T:
     if response.status_code == 429 or response.status_code >= 500:
         raise _Retryable(f"HTTP {response.status_code}")
     if response.status_code >= 400:
-        raise ChatError(f"chat endpoint refused the request: HTTP {response.status_code} {response.text[:200]}")
+        raise ChatError(f"chat endpoint refused the request: HTTP {response.status_code}")
     try:
         content = response.json()["choices"][0]["message"]["content"]
         content = re.sub(r"^```(?:json)?\s*|\s*```$", "", content.strip())
         return parse(json.loads(content))
     except (KeyError, IndexError, TypeError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
-        raise _Retryable(f"malformed reply: {str(exc)[:200]}") from exc
+        raise _Retryable(f"malformed reply ({type(exc).__name__})") from exc

@@ -8,24 +8,29 @@ from typing import Any
 from pipeline.motion.formats.native import read_native
 from pipeline.motion.resample import resample
 from services.dataset import DatasetStore
-from services.models import Motion, Prompt
+from services.models import Batch, Motion, Prompt
 from workers.artifacts import ArtifactStore
+from workers.contract import Artifact
 
 
 class DatasetAcceptor:
-    """Copies the final motion artifact (``outputs["motion"]``) into the dataset at the dataset's rate,
-    with the prompt, its annotations and every stage's metrics in the index row."""
+    """Copies the final motion artifact into the dataset at the dataset's rate, with the batch's robot, the
+    prompt, its annotations and every stage's metrics in the index row."""
+
+    needs = frozenset({Artifact.MOTION})
 
     def __init__(self, artifacts: ArtifactStore, dataset: DatasetStore):
         self.artifacts, self.dataset = artifacts, dataset
 
-    def __call__(self, motion: Motion, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, Any]) -> None:
-        if "motion" not in outputs:
-            raise KeyError("the pipeline produced no 'motion' artifact to put in the dataset")
-        trajectory = read_native(io.BytesIO(self.artifacts.get_bytes(outputs["motion"])))
+    def __call__(
+        self, motion: Motion, batch: Batch, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, Any]
+    ) -> None:
+        trajectory = read_native(io.BytesIO(self.artifacts.get_bytes(outputs[Artifact.MOTION])))
         trajectory = resample(trajectory, self.dataset.fps)
         details = prompt.details or {}
+        robot = (batch.settings or {}).get("robot", "go2")
         annotated = trajectory.with_meta(
+            robot=robot,
             prompt=prompt.text,
             instruction=details.get("instruction"),
             description=details.get("description"),
@@ -34,6 +39,7 @@ class DatasetAcceptor:
             candidate=motion.candidate,
         )
         row = {
+            "robot": robot,
             "batch_id": motion.batch_id,
             "prompt_id": motion.prompt_id,
             "candidate": motion.candidate,
@@ -43,7 +49,7 @@ class DatasetAcceptor:
             "frames": annotated.num_frames,
             "duration": annotated.duration,
             "metrics": metrics,
-            "artifacts": {k: v for k, v in outputs.items() if k != "motion"},
+            "artifacts": {k: v for k, v in outputs.items() if k != Artifact.MOTION},
         }
         self.dataset.write(motion.id, annotated, row)
 

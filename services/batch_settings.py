@@ -1,55 +1,99 @@
-"""What a batch is run with — validated once, then stored with the batch so results can be explained."""
+"""What a batch is run with: one typed settings object per stage, validated once at submission and
+recorded resolved (defaults included) with the batch, so that every result can be explained later.
+
+Unknown keys are refused at every level, and so is anything that looks like a secret: keys, URLs and paths
+belong to the deployment (``services.settings``), which batches cite by name.
+"""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from pipeline.extraction.extract import ExtractionSettings
+from pipeline.gates.embedders import calibrated_threshold
+from pipeline.gates.geometric import Plausibility
+from pipeline.gates.screening import ScreeningSettings
+from pipeline.gates.semantic import SemanticSettings
 from pipeline.gates.thresholds import GateThresholds
-from services.lifecycle import STAGES
+from pipeline.generation.settings import GenerationSettings
+from pipeline.tracking.config import TrackingSettings
+from services.secret_keys import secret_paths
+from workers.deployment import Deployment, UnknownName
+
+
+class SettingsError(ValueError):
+    """Batch settings that cannot run here; the message starts with the settings path."""
+
+
+class StageSettings(BaseModel):
+    """One typed field per lifecycle stage (the product's stage specs declare the same types)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    generating: GenerationSettings = Field(default_factory=GenerationSettings)
+    screening: ScreeningSettings = Field(default_factory=ScreeningSettings)
+    extracting: ExtractionSettings = Field(default_factory=ExtractionSettings)
+    semantic_gate: SemanticSettings = Field(default_factory=SemanticSettings)
+    geometric_gate: Plausibility = Field(default_factory=Plausibility)
+    tracking: TrackingSettings = Field(default_factory=TrackingSettings)
 
 
 class BatchSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
+    robot: str = Field("go2", description="The robot, by the name the deployment gives it (built in: go2)")
+    seed: int = Field(0, ge=0, le=2**31 - 1)
     gates: GateThresholds = Field(default_factory=GateThresholds)
-    # Per-stage settings (sizes, seeds, budgets), keyed by lifecycle stage name.
-    stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
-    seed: int = 0
+    stages: StageSettings = Field(default_factory=StageSettings)
 
-    @field_validator("stages")
+    @model_validator(mode="before")
     @classmethod
-    def _known_stages(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-        unknown = sorted(set(value) - {s.value for s in STAGES})
-        if unknown:
-            raise ValueError(f"unknown stages {unknown}; stages are {[s.value for s in STAGES]}")
-        _check_generator(value.get("generating", {}))
-        return value
+    def _no_secrets(cls, data: Any) -> Any:
+        if paths := secret_paths(data):
+            raise ValueError(
+                f"{paths[0]}: batch settings never carry secrets; configure credentials on the server "
+                "(UNIMO_ENDPOINTS) and name the endpoint here"
+            )
+        return data
+
+    def resolved(self, deployment: Deployment) -> BatchSettings:
+        """Check every name against the deployment and fill what depends on other settings (the semantic
+        threshold of the chosen embedder); SettingsError names the first problem's path."""
+        s = self.stages
+        names: list[tuple[str, Any]] = [
+            ("robot", lambda: deployment.robot(self.robot)),
+            ("stages.extracting.model", lambda: deployment.keypoint_model(s.extracting.model)),
+        ]
+        if not s.semantic_gate.builtin:
+            names.append(("stages.semantic_gate.embedder", lambda: deployment.clip_model(s.semantic_gate.embedder)))
+        if s.screening.vlm is not None:
+            names.append(("stages.screening.vlm.endpoint", lambda: deployment.endpoint(s.screening.vlm.endpoint)))
+        wan = s.generating.wan
+        if s.generating.generator == "wan22" and wan is not None:
+            names.append(("stages.generating.wan.model", lambda: deployment.wan_model(wan.model)))
+            if wan.lora is not None:
+                names.append(("stages.generating.wan.lora", lambda: deployment.wan_lora(wan.lora)))
+        for path, look_up in names:
+            try:
+                look_up()
+            except UnknownName as exc:
+                raise SettingsError(f"{path}: {exc}") from None
+        gates = self.gates
+        if gates.semantic_min_similarity is None:
+            gates = replace(gates, semantic_min_similarity=calibrated_threshold(s.semantic_gate.builtin))
+        return self.model_copy(update={"gates": gates})
 
     def record(self) -> dict[str, Any]:
         """The JSON stored with the batch."""
         return self.model_dump(mode="json")
 
 
-def _check_generator(settings: dict[str, Any]) -> None:
-    """The generation stage's generator and, for Wan2.2, its settings (weights required)."""
-    name = settings.get("generator", "sim")
-    if name == "sim":
-        return
-    if name != "wan22":
-        raise ValueError(f"stages.generating.generator must be sim or wan22, not {name!r}")
-    from dataclasses import fields
-
-    from pipeline.generation.wan import WanSettings
-
-    wan = settings.get("wan")
-    if not isinstance(wan, dict) or not wan.get("weights"):
-        raise ValueError("stages.generating.wan needs at least {'weights': '/local/Wan2.2-I2V-A14B-Diffusers'}")
-    unknown = sorted(set(wan) - {f.name for f in fields(WanSettings)})
-    if unknown:
-        raise ValueError(f"stages.generating.wan: unknown fields {unknown}")
-    try:
-        WanSettings(**wan)  # its own checks (frame count 4k + 1, size a multiple of 16)
-    except TypeError as exc:
-        raise ValueError(f"stages.generating.wan: {exc}") from None
+def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``override`` on top of ``base``, nested mappings merged key by key."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out

@@ -27,15 +27,17 @@ class Services:
     proposer: Proposer | None = None
 
 
+def proposer_backend(settings: Settings) -> PromptProposer:
+    """The configured prompt proposer: the built-in grammar, or the LLM behind ``proposer_endpoint``."""
+    if settings.proposer == "openai":
+        e = settings.deployment().endpoint(settings.proposer_endpoint)
+        return OpenAICompatProposer(e.base_url, e.model, e.api_key, timeout_s=e.timeout_s)
+    return GrammarProposer()
+
+
 def make_proposer(settings: Settings) -> Proposer:
     """The configured prompt proposer, adapted to what the record stores."""
-    backend: PromptProposer
-    if settings.proposer == "openai":
-        backend = OpenAICompatProposer(
-            settings.llm_base_url, settings.llm_model, settings.llm_api_key, timeout_s=settings.llm_timeout_s
-        )
-    else:
-        backend = GrammarProposer()
+    backend = proposer_backend(settings)
 
     def propose(n: int, seed: int) -> list[PromptIn]:
         return [PromptIn(p.text, p.details()) for p in backend.propose(n, seed)]

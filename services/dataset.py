@@ -5,7 +5,7 @@ Layout (a plain folder, readable without unimo):
     motions/m00000042.npz   the motion (unimo.motion/1, 50 Hz) with its language annotations in meta
     rows/m00000042.json     its index row: ids, prompt, instruction, duration, gate metrics
     index.parquet           all rows, rebuilt atomically from rows/
-    meta/info.json          format, robot, fps, state layout, count
+    meta/info.json          format, fps, state layout, count, motions per robot
 
 A write never replaces an existing motion: the file appears with an atomic no-overwrite link, so two
 racing writers (a retried try and a zombie) leave one copy.
@@ -17,6 +17,7 @@ import fcntl
 import json
 import os
 import tempfile
+from collections import Counter
 from collections.abc import Iterable
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -46,9 +47,9 @@ def _link_new(src: Path, dst: Path) -> bool:
 
 
 class DatasetStore:
-    def __init__(self, root: str | Path, robot: str = "go2", fps: float = 50.0):
+    def __init__(self, root: str | Path, fps: float = 50.0):
         self.root = Path(root)
-        self.robot, self.fps = robot, fps
+        self.fps = fps
         for sub in ("motions", "rows", "meta"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -118,7 +119,7 @@ class DatasetStore:
             tmp.replace(self.root / "index.parquet")
             info = {
                 "format": FORMAT,
-                "robot": self.robot,
+                "robots": dict(Counter(str(r.get("robot", "go2")) for r in rows)),  # older rows: go2
                 "fps": self.fps,
                 "state_layout": STATE_LAYOUT,
                 "count": len(rows),

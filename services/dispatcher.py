@@ -17,16 +17,19 @@ from typing import Any, Protocol
 
 import ray
 import structlog
+from pydantic import TypeAdapter, ValidationError
 from sqlalchemy import select
 from sqlalchemy.exc import DBAPIError
 
+from pipeline.gates.thresholds import GateThresholds
+from pipeline.prompts.proposal import Proposal
 from services import records
 from services.db import Database
 from services.lifecycle import MotionState, RunState, validate_pipeline
 from services.models import Batch, Motion, Prompt, StageRun
 from services.settings import Settings
 from workers.artifacts import ArtifactStore, run_prefix
-from workers.contract import StageContext, StageResult, StageSpec
+from workers.contract import StageContext, StageResult, StageSpec, check_contracts
 from workers.runtime import StageRunner
 
 log = structlog.get_logger("unimo.dispatcher")
@@ -36,8 +39,10 @@ FLUSH_EVERY_S = 5.0
 class Acceptor(Protocol):
     """Writes the dataset entry of a motion that passed its last stage, before the acceptance commits."""
 
+    needs: frozenset[str]  # the artifacts it takes into the dataset (some stage must make them)
+
     def __call__(
-        self, motion: Motion, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, dict[str, Any]]
+        self, motion: Motion, batch: Batch, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, dict[str, Any]]
     ) -> None: ...
 
     def undo(self, motion_id: int) -> None:
@@ -53,7 +58,7 @@ class _InFlight:
     motion_id: int
     batch_id: int
     stage: str
-    ref: ray.ObjectRef
+    ref: ray.ObjectRef | None
 
 
 class Dispatcher:
@@ -66,9 +71,13 @@ class Dispatcher:
         acceptor: Acceptor | None = None,
         name: str | None = None,
     ):
+        self.pipeline = validate_pipeline([s.stage for s in specs])
+        check_contracts(specs, acceptor.needs if acceptor is not None else frozenset())
         self.db = db
         self._lock = db.dispatcher_lock()
-        self.pipeline = validate_pipeline([s.stage for s in specs])
+        self.specs = {s.stage: s for s in specs}
+        self._settings_types = {s.stage: TypeAdapter(s.settings) for s in specs}
+        self.deployment = settings.deployment()
         self.runner = StageRunner(list(specs))
         self.artifacts = artifacts
         self.settings = settings
@@ -129,32 +138,43 @@ class Dispatcher:
             runs = records.claim_runs(session, self.name, free, self.settings.lease_s)
             contexts = [self._context(session, run) for run in runs]
         for run, ctx in zip(runs, contexts, strict=True):
+            if isinstance(ctx, str):  # the batch's settings do not parse for this stage: no try can succeed
+                self._record_failure(_InFlight(run.id, run.motion_id, run.batch_id, run.stage, None), ctx, final=True)
+                continue
             ref = self.runner.submit(ctx)
             self.in_flight[ref] = _InFlight(run.id, run.motion_id, ctx.batch_id, run.stage, ref)
             self.log.debug("submitted", motion=run.motion_id, stage=run.stage, attempt=run.attempt)
 
-    def _context(self, session, run: StageRun) -> StageContext:
+    def _context(self, session, run: StageRun) -> StageContext | str:
+        """The try's context, or why the batch's recorded settings cannot run this stage."""
         motion = session.get(Motion, run.motion_id)
         batch = session.get(Batch, motion.batch_id)
         prompt = session.get(Prompt, motion.prompt_id)
         recorded = batch.settings or {}
-        # A stage sees its own settings plus what every stage may need: the gates and the batch seed.
-        stage_settings = {
-            "gates": recorded.get("gates", {}),
-            "seed": recorded.get("seed", 0),
-            **recorded.get("stages", {}).get(run.stage, {}),
-        }
+        spec = self.specs[run.stage]
+        try:
+            settings = self._settings_types[run.stage].validate_python(recorded.get("stages", {}).get(run.stage, {}))
+            gates = TypeAdapter(GateThresholds).validate_python(recorded.get("gates", {}))
+            proposal = Proposal.from_details(prompt.text, prompt.details or {})
+        except (ValidationError, ValueError) as exc:
+            return f"SettingsError: the batch's settings for {run.stage} do not parse: {str(exc).splitlines()[0]}"
+        available = records.stage_inputs(session, motion.id)
         return StageContext(
             motion_id=motion.id,
             batch_id=batch.id,
             stage=run.stage,
             attempt=run.attempt,
-            prompt=prompt.text,
-            prompt_details={**(prompt.details or {}), "candidate": motion.candidate},
-            settings=stage_settings,
-            inputs=records.stage_inputs(session, motion.id),
+            proposal=proposal,
+            settings=settings,
+            inputs={name: key for name, key in available.items() if name in spec.needs},
             artifacts_url=self.artifacts.url,
             output_prefix=run_prefix(motion.id, run.stage, run.attempt),
+            makes=spec.makes,
+            candidate=motion.candidate,
+            robot=recorded.get("robot", "go2"),
+            seed=int(recorded.get("seed", 0)),
+            gates=gates,
+            deployment=self.deployment,
         )
 
     def _collect(self, wait_s: float) -> int:
@@ -184,7 +204,8 @@ class Dispatcher:
                 self._record_failure(item, outcome)
             self._unrecorded.pop(0)
 
-    def _record_failure(self, item: _InFlight, error: str) -> None:
+    def _record_failure(self, item: _InFlight, error: str, final: bool = False) -> None:
+        """Record a failed try; another follows unless ``final`` or the attempts are spent."""
         s = self.settings
         with self.db.session() as session:
             recorded = records.record_failure(
@@ -193,7 +214,7 @@ class Dispatcher:
                 item.run_id,
                 self.name,
                 error,
-                s.max_attempts,
+                1 if final else s.max_attempts,
                 s.retry_backoff_s,
                 s.retry_backoff_max_s,
             )
@@ -217,7 +238,8 @@ class Dispatcher:
                     outputs = {**records.stage_inputs(session, item.motion_id), **result.outputs}
                     metrics = {r.stage: r.metrics for r in motion.runs if r.state == RunState.SUCCEEDED}
                     metrics[item.stage] = result.metrics
-                    self.acceptor(motion, session.get(Prompt, motion.prompt_id), outputs, metrics)
+                    batch, prompt = session.get(Batch, motion.batch_id), session.get(Prompt, motion.prompt_id)
+                    self.acceptor(motion, batch, prompt, outputs, metrics)
                 state = records.record_success(
                     session,
                     self.pipeline,

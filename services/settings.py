@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from workers.deployment import Deployment, Endpoint, ModelFiles, RobotSource
+from workers.stage_specs import StageResources
 
 
 class Settings(BaseSettings):
@@ -20,15 +23,21 @@ class Settings(BaseSettings):
     ray_address: str = Field("", description="Ray cluster to join ('auto', 'ray://host:10001'); empty = local")
     ray_num_cpus: int | None = Field(None, description="CPUs of a local Ray instance (None: all)")
 
-    # Prompt proposal: the built-in grammar, or an OpenAI-compatible chat endpoint.
-    proposer: str = Field("grammar", pattern="^(grammar|openai)$")
-    llm_base_url: str = "http://127.0.0.1:8000/v1"
-    llm_model: str = ""
-    llm_api_key: str = ""
-    llm_timeout_s: float = 60.0
+    # What batches may name (they never carry URLs, keys or paths): chat endpoints, model files, robots.
+    # UNIMO_ENDPOINTS='{"judge": {"base_url": "http://vlm:8000/v1", "model": "qwen2-vl", "api_key": "..."}}'
+    endpoints: dict[str, Endpoint] = Field(default_factory=dict)
+    # UNIMO_MODELS='{"keypoints": {"gpu": "/models/keypoints.pt"}, "clip": {"vit-b16": "/models/clip"},
+    #                "wan22": {"wan22": "/models/Wan2.2-I2V-A14B-Diffusers"}, "wan22_lora": {"robot": "/runs/lora"}}'
+    models: ModelFiles = Field(default_factory=ModelFiles)
+    # UNIMO_ROBOTS='{"go2-menagerie": {"description": "go2", "model": "/assets/unitree_go2/scene.xml"}}'
+    robots: dict[str, RobotSource] = Field(default_factory=dict)
+
+    # Prompt proposal: the built-in grammar, or an OpenAI-compatible chat endpoint named in `endpoints`.
+    proposer: Literal["grammar", "openai"] = "grammar"
+    proposer_endpoint: str = "llm"
 
     # Ray resources of each stage's tries, e.g. {"tracking": {"num_gpus": 1, "max_concurrency": 8}}.
-    stage_resources: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    stage_resources: dict[str, StageResources] = Field(default_factory=dict)
 
     # Dispatcher.
     max_in_flight: int = 16
@@ -45,6 +54,10 @@ class Settings(BaseSettings):
     max_prompts_per_batch: int = 10_000
     max_prompt_chars: int = 2_000
     max_request_bytes: int = 2_000_000
+
+    def deployment(self) -> Deployment:
+        """What stage workers are given to resolve the names a batch cites."""
+        return Deployment(endpoints=self.endpoints, models=self.models, robots=self.robots)
 
     def resolved_database_url(self) -> str:
         return self.database_url or f"sqlite:///{self.home / 'unimo.db'}"

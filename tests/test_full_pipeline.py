@@ -5,16 +5,17 @@ from __future__ import annotations
 
 import pytest
 
-from api.cli.run import QUICK_STAGES
 from services import records
 from services.acceptance import DatasetAcceptor
+from services.batch_settings import BatchSettings
 from services.dataset import DatasetStore
 from services.dispatcher import Dispatcher
 from services.lifecycle import MotionState
 from services.models import Motion, StageRun
+from services.presets import with_preset
 from services.settings import Settings
 from workers.artifacts import ArtifactStore
-from workers.pipeline import default_pipeline
+from workers.stage_specs import product_stages
 
 PROMPTS = [
     ("sit down, then wave your left paw", {}),
@@ -25,22 +26,17 @@ PROMPTS = [
 
 @pytest.mark.slow
 def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local, tmp_path):
-    from pipeline.prompts.proposal import parse_prompt
+    from pipeline.prompts.proposal import Proposal
 
-    prompts = []
-    for text, _ in PROMPTS:
-        try:
-            details = parse_prompt(text).details()
-        except ValueError:
-            details = {}
-        prompts.append(records.PromptIn(text, details))
+    prompts = [records.PromptIn(text, Proposal.written(text).details()) for text, _ in PROMPTS]
+    settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)
+    quick = BatchSettings.model_validate(with_preset("quick", {"seed": 1})).resolved(settings.deployment())
     with db.session() as s:
-        batch, _ = records.create_batch(s, prompts, {"stages": QUICK_STAGES, "seed": 1, "gates": {}})
+        batch, _ = records.create_batch(s, prompts, quick.record())
         batch_id = batch.id
     artifacts = ArtifactStore(str(tmp_path / "artifacts"))
     dataset = DatasetStore(tmp_path / "dataset")
-    settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)
-    dispatcher = Dispatcher(db, default_pipeline(), artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
+    dispatcher = Dispatcher(db, product_stages(), artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
     assert dispatcher.run(batch_id, timeout_s=900)
     dispatcher.stop()
 
@@ -57,7 +53,7 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         accepted = {m.id for m in motions if m.state == MotionState.ACCEPTED}
         assert accepted, "the playable prompts should make it through on these settings"
         runs = s.query(StageRun).filter(StageRun.motion_id.in_(accepted)).all()
-        assert {r.stage for r in runs} == {spec.stage for spec in default_pipeline()}
+        assert {r.stage for r in runs} == {spec.stage for spec in product_stages()}
         assert all(r.metrics for r in runs)  # every decision kept its scores
         semantic = [r for r in runs if r.stage == "semantic_gate"]
         assert semantic and all("similarity" in r.reason for r in semantic)  # ... and says why it passed

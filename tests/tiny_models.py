@@ -70,7 +70,7 @@ def save_tiny_dinov2(path: Path, image_size: int = 28) -> Path:
     return path
 
 
-def write_tiny_finetune_set(root: Path, clips: int = 3, frames: int = 20, size: int = 32) -> Path:
+def write_tiny_finetune_set(root: Path, clips: int = 3, frames: int = 8, size: int = 32) -> Path:
     """``metadata.csv`` + short clips of an orange block (the "robot") moving over a plain floor."""
     import csv
 

@@ -39,6 +39,11 @@ class ArtifactStore:
         self.fs, self.root = fsspec.core.url_to_fs(self.url)
         self.fs.makedirs(self.root, exist_ok=True)
 
+    @property
+    def is_local(self) -> bool:
+        """A folder on this machine (paths can be opened and resolved directly)."""
+        return "file" in (self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,))
+
     def path(self, key: str) -> str:
         """The filesystem path of a key (for local stores, an ordinary path a worker can open)."""
         return posixpath.join(self.root, check_key(key))

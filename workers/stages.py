@@ -1,87 +1,78 @@
 """The pipeline's stage workers: thin shells around pipeline/ that read and write artifacts.
 
-Each returns a StageResult whose metrics are the stage's scores and whose reason says, for a rejection,
-what failed. A broken input (unreadable video, missing artifact) is a rejection with the reason; an
-unexpected error is raised, so that the dispatcher retries the try and finally fails only this motion.
+Each receives its stage's typed settings (parsed once by the dispatcher) and returns a StageResult whose
+metrics are the stage's scores and whose reason says, for a rejection, what failed. A broken input
+(unreadable video, missing artifact) is a rejection with the reason; an unexpected error is raised, so
+that the dispatcher retries the try and finally fails only this motion.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
+from pipeline.devices import resolve_device
+from pipeline.extraction.fit_file import FitFileError, FitRecord, load_fit, save_fit
 from pipeline.gates.geometric import geometric_gate
-from pipeline.gates.screening import BuiltinScreener, ScreenSettings, screen_video
-from pipeline.gates.semantic import semantic_gate
+from pipeline.gates.screening import BuiltinScreener, Screener, ScreeningSettings, screen_video
+from pipeline.gates.semantic import SemanticSettings, semantic_gate
 from pipeline.generation.backend import SimGenerator
 from pipeline.generation.choreography import ChoreographyError
+from pipeline.generation.settings import GenerationSettings
 from pipeline.generation.video_io import VideoError, VideoMeta, read_clip
 from pipeline.motion.formats.native import write_native
-from pipeline.prompts.proposal import Proposal, ProposalError
 from pipeline.robot.camera import Camera
 from workers.artifacts import ArtifactError
-from workers.contract import StageContext, StageResult
+from workers.contract import Artifact, StageContext, StageResult
 from workers.stage_io import StageIO
 
 
-def _camera(robot, settings: dict[str, Any]) -> Camera:
+def _camera(camera: Camera, scale: float) -> Camera:
     """The canonical camera, optionally at a lower resolution (same view) for quick runs."""
-    camera = robot.canonical_camera
-    scale = float(settings.get("resolution_scale", 1.0))
-    if scale != 1.0:
-        w, h = int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2
-        camera = replace(camera, width=w, height=h)
-    return camera
-
-
-def _gates(ctx: StageContext) -> dict[str, Any]:
-    return ctx.settings.get("gates", {})
+    if scale == 1.0:
+        return camera
+    w, h = int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2
+    return replace(camera, width=w, height=h)
 
 
 class Generate:
-    """Prompt → video through the batch's generator: ``sim`` (default) or ``wan22`` (settings ``generator:
-    wan22`` and ``wan: {weights, lora, ...}``, any ``WanSettings`` field); one model per actor, loaded once."""
+    """Prompt → video through the batch's generator: ``sim`` (default) or ``wan22``; one model per actor,
+    loaded once."""
 
     def __init__(self) -> None:
         self.generators: dict[tuple, Any] = {}
 
-    def _generator(self, robot, settings: dict[str, Any]):
-        name = settings.get("generator", "sim")
-        if name not in ("sim", "wan22"):
-            raise ValueError(f"unknown generator {name!r}: use sim or wan22")
-        key: tuple = (name, robot.description.name)
-        if name == "wan22":
-            from pipeline.generation.wan import WanGenerator, WanSettings
-
-            wan = WanSettings(**settings.get("wan", {}))
-            key += (wan,)
+    def _generator(self, ctx: StageContext, robot):
+        s: GenerationSettings = ctx.settings
+        key = (s.generator, ctx.robot, s.wan)
         if key not in self.generators:
-            self.generators[key] = SimGenerator(robot) if name == "sim" else WanGenerator(robot, wan)
+            if s.generator == "sim":
+                self.generators[key] = SimGenerator(robot)
+            else:
+                from pipeline.generation.wan import WanGenerator
+
+                d = ctx.deployment
+                lora = d.wan_lora(s.wan.lora) if s.wan.lora else None
+                self.generators[key] = WanGenerator(robot, s.wan, d.wan_model(s.wan.model), lora)
         return self.generators[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
+        s: GenerationSettings = ctx.settings
         with StageIO(ctx) as io_:
             robot = io_.robot
-            generator = self._generator(robot, ctx.settings)
+            generator = self._generator(ctx, robot)
+            seed = ctx.seed * 1_000_003 + ctx.motion_id
+            camera = _camera(robot.canonical_camera, s.resolution_scale)
             try:
-                proposal = Proposal.from_details(ctx.prompt, ctx.prompt_details)
-            except ProposalError as exc:
-                return StageResult(
-                    passed=False, reason=f"the {generator.name} generator cannot play this prompt: {exc}"
-                )
-            seed = int(ctx.settings.get("seed", 0)) * 1_000_003 + ctx.motion_id
-            try:
-                made = generator.generate(proposal, None, _camera(robot, ctx.settings), seed, io_.scratch / "out")
+                made = generator.generate(ctx.proposal, None, camera, seed, io_.scratch / "out")
             except ChoreographyError as exc:
                 return StageResult(passed=False, reason=f"the sim generator cannot play this prompt: {exc}")
-            io_.publish("video", made.video)
-            io_.publish("video_meta", made.meta_path)
-            io_.publish("reference", made.video.parent / "reference.png")
+            io_.publish(Artifact.VIDEO, made.video)
+            io_.publish(Artifact.VIDEO_META, made.meta_path)
+            io_.publish(Artifact.REFERENCE, made.video.parent / "reference.png")
             if made.truth is not None:
-                io_.publish("truth", made.truth)
+                io_.publish(Artifact.TRUTH, made.truth)
             return StageResult(
                 outputs=io_.outputs,
                 metrics={"frames": made.meta.num_frames, "seconds": made.meta.num_frames / made.meta.fps},
@@ -89,21 +80,20 @@ class Generate:
 
 
 def screen(ctx: StageContext) -> StageResult:
+    s: ScreeningSettings = ctx.settings
+    screeners: list[Screener] = [BuiltinScreener(s.checks)]
+    if s.vlm is not None:
+        from pipeline.chat import ChatClient
+        from pipeline.gates.vlm_judge import VLMJudge
+
+        endpoint = ctx.deployment.endpoint(s.vlm.endpoint)
+        client = ChatClient(endpoint.base_url, endpoint.model, endpoint.api_key, endpoint.timeout_s)
+        screeners.append(VLMJudge(client, frames=s.vlm.frames, min_score=s.vlm.min_score))
     with StageIO(ctx) as io_:
         try:
-            video, meta = io_.fetch("video"), io_.fetch("video_meta")
+            video, meta = io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META)
         except ArtifactError as exc:
             return StageResult(passed=False, reason=str(exc))
-        # The batch may tune the built-in checks: any ScreenSettings field in this stage's settings.
-        names = {f.name for f in fields(ScreenSettings)}
-        screeners = [BuiltinScreener(ScreenSettings(**{k: v for k, v in ctx.settings.items() if k in names}))]
-        vlm = ctx.settings.get("vlm")
-        if vlm:
-            from pipeline.chat import ChatClient
-            from pipeline.gates.vlm_judge import VLMJudge
-
-            client = ChatClient(vlm["base_url"], vlm["model"], vlm.get("api_key", ""))
-            screeners.append(VLMJudge(client, min_score=float(vlm.get("min_score", 6.0))))
         decision = screen_video(io_.robot, video, meta, screeners)
         return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
 
@@ -114,105 +104,88 @@ class Extract:
     def __init__(self) -> None:
         self.detectors: dict[tuple[str, str], Any] = {}
 
-    def _detector(self, checkpoint: str, device: str):
-        from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT, KeypointDetector
+    def _detector(self, ctx: StageContext, device: str):
+        from pipeline.extraction.keypoints import KeypointDetector
 
-        key = (checkpoint or str(DEFAULT_CHECKPOINT), device)
+        key = (ctx.settings.model, device)
         if key not in self.detectors:
-            self.detectors[key] = KeypointDetector(key[0], device=device)
+            self.detectors[key] = KeypointDetector(ctx.deployment.keypoint_model(ctx.settings.model), device=device)
         return self.detectors[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
-        import torch
+        from pipeline.extraction.extract import ExtractionSettings, extract
 
-        from pipeline.extraction.extract import extract
-        from pipeline.extraction.fitting import FitSettings
-
-        s = ctx.settings
-        device = s.get("device", "cuda" if torch.cuda.is_available() else "cpu")
-        fit = FitSettings(
-            iterations=int(s.get("fit_iterations", FitSettings.iterations)),
-            contact_iterations=int(s.get("contact_iterations", FitSettings.contact_iterations)),
-            device=device,
-        )
+        s: ExtractionSettings = ctx.settings
+        device = resolve_device(s.device)
         with StageIO(ctx) as io_:
             try:
-                video, meta_path = io_.fetch("video"), io_.fetch("video_meta")
-                result = extract(
-                    io_.robot, self._detector(s.get("checkpoint", ""), device), video, VideoMeta.read(meta_path), fit
-                )
+                video, meta_path = io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META)
+                meta = VideoMeta.read(meta_path)
+                result = extract(io_.robot, self._detector(ctx, device), video, meta, s.fit, device)
             except (ArtifactError, VideoError) as exc:
                 return StageResult(passed=False, reason=str(exc))
             motion_path = io_.out("motion.npz")
-            write_native(result.fit.motion.with_meta(prompt=ctx.prompt), motion_path, io_.robot.description.joints)
+            motion = result.fit.motion.with_meta(prompt=ctx.proposal.text)
+            write_native(motion, motion_path, io_.robot.description.joints)
             fit_path = io_.out("fit.npz")
-            np.savez_compressed(
-                fit_path,
-                frame_states=result.fit.frame_states,
-                reprojection_px=result.fit.reprojection_px,
-                confidences=result.fit.confidences,
-                keypoints=np.asarray(result.keypoints),
-                contact=result.fit.contact,
-                fps=result.meta.fps,
-            )
-            io_.publish("motion", motion_path)
-            io_.publish("fit", fit_path)
-            return StageResult(outputs=io_.outputs, metrics={k: float(v) for k, v in result.fit.stats.items()})
-
-
-def _fit(io_: StageIO) -> dict[str, np.ndarray]:
-    with np.load(io_.fetch("fit")) as data:
-        return {k: data[k] for k in data.files}
+            save_fit(FitRecord.of(result), fit_path)
+            io_.publish(Artifact.MOTION, motion_path)
+            io_.publish(Artifact.FIT, fit_path)
+            return StageResult(outputs=io_.outputs, metrics={**result.fit.stats, "device": device})
 
 
 class SemanticGate:
     """Re-render the fitted trajectory under the clip's camera and compare embeddings."""
 
     def __init__(self) -> None:
-        self.embedders: dict[str, Any] = {}
+        self.embedders: dict[tuple[str, str], Any] = {}
 
-    def _embedder(self, clip_weights: str | None):
+    def _embedder(self, ctx: StageContext):
         from pipeline.gates.embedders import ClipEmbedder, SilhouetteEmbedder
 
-        key = clip_weights or "silhouette"
+        s: SemanticSettings = ctx.settings
+        device = resolve_device(s.device)
+        key = (s.embedder, device)
         if key not in self.embedders:
-            self.embedders[key] = ClipEmbedder(clip_weights) if clip_weights else SilhouetteEmbedder()
+            self.embedders[key] = (
+                SilhouetteEmbedder() if s.builtin else ClipEmbedder(ctx.deployment.clip_model(s.embedder), device)
+            )
         return self.embedders[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
-        gates = _gates(ctx)
+        gates = ctx.gates
         with StageIO(ctx) as io_:
             try:
-                meta = VideoMeta.read(io_.fetch("video_meta"))
-                frames = read_clip(io_.fetch("video"), meta)
-                fit = _fit(io_)
-            except (ArtifactError, VideoError) as exc:
+                meta = VideoMeta.read(io_.fetch(Artifact.VIDEO_META))
+                frames = read_clip(io_.fetch(Artifact.VIDEO), meta)
+                fit = load_fit(io_.fetch(Artifact.FIT))
+            except (ArtifactError, VideoError, FitFileError) as exc:
                 return StageResult(passed=False, reason=str(exc))
             decision = semantic_gate(
                 io_.robot,
                 frames,
-                fit["frame_states"],
+                fit.frame_states,
                 meta.camera_model(),
-                self._embedder(ctx.settings.get("clip_weights")),
-                threshold=gates.get("semantic_min_similarity"),
-                stride=int(gates.get("semantic_frame_stride", 4)),
+                self._embedder(ctx),
+                threshold=gates.semantic_min_similarity,
+                stride=gates.semantic_frame_stride,
             )
         return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
 
 
 def geometric(ctx: StageContext) -> StageResult:
-    gates = _gates(ctx)
+    gates = ctx.gates
     with StageIO(ctx) as io_:
         try:
-            fit = _fit(io_)
-        except ArtifactError as exc:
+            fit = load_fit(io_.fetch(Artifact.FIT))
+        except (ArtifactError, FitFileError) as exc:
             return StageResult(passed=False, reason=str(exc))
         decision = geometric_gate(
-            fit["reprojection_px"],
-            fit["frame_states"],
-            float(fit["fps"]),
-            float(gates.get("reprojection_mean_max_px", 20.0)),
-            float(gates.get("reprojection_frame_max_px", 100.0)),
+            fit.reprojection_px,
+            fit.frame_states,
+            fit.fps,
+            gates.reprojection_mean_max_px,
+            gates.reprojection_frame_max_px,
+            ctx.settings,
         )
-    metrics = {k: (v if np.isfinite(v) else None) for k, v in decision.scores.items()}  # JSON has no inf
-    return StageResult(passed=decision.passed, metrics=metrics, reason=decision.reason or None)
+    return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)

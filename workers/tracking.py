@@ -10,15 +10,23 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.devices import resolve_device
 from pipeline.motion.formats.native import read_native
-from pipeline.tracking.config import EnvConfig, TrainConfig
+from pipeline.tracking.config import TrackingSettings
 from pipeline.tracking.trainer import TrackingResult, TrackingTrainer
-from workers.contract import StageContext, StageResult
+from workers.contract import Artifact, StageContext, StageResult
 from workers.stage_io import StageIO
+
+# What a packed run publishes per motion, by the file name the trainer writes.
+_POLICY_FILES = {
+    "policy.onnx": Artifact.POLICY_ONNX,
+    "policy.json": Artifact.POLICY_JSON,
+    "model.pt": Artifact.POLICY_CHECKPOINT,
+}
 
 
 @dataclass
@@ -29,7 +37,15 @@ class _Job:
     done: bool = False
     result: StageResult | None = None
     error: BaseException | None = None
-    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def settings(self) -> TrackingSettings:
+        return self.ctx.settings
+
+    def packs_with(self, other: _Job) -> bool:
+        """Tries trained together share every setting, the robot and the seed."""
+        a, b = self.ctx, other.ctx
+        return (a.settings, a.robot, a.seed) == (b.settings, b.robot, b.seed)
 
 
 class Track:
@@ -42,12 +58,11 @@ class Track:
     def __call__(self, ctx: StageContext) -> StageResult:
         io_ = StageIO(ctx)
         try:
-            motion = read_native(io_.fetch("motion"))
+            motion = read_native(io_.fetch(Artifact.MOTION))
             motion = replace(motion, name=f"m{ctx.motion_id:08d}")
-            job = _Job(ctx, io_, motion, settings=ctx.settings)
-            pack = int(ctx.settings.get("pack", 4))
-            wait = float(ctx.settings.get("pack_wait_s", 2.0))
-            deadline = time.monotonic() + wait
+            job = _Job(ctx, io_, motion)
+            pack = job.settings.pack
+            deadline = time.monotonic() + job.settings.pack_wait_s
             with self.cv:
                 self.queue.append(job)
                 self.cv.notify_all()
@@ -57,7 +72,7 @@ class Track:
                         self.cv.wait(timeout=0.05)
                     if job.done:
                         break
-                    batch = [j for j in self.queue if _compatible(j, job)][:pack]
+                    batch = [j for j in self.queue if j.packs_with(job)][:pack]
                     for j in batch:
                         self.queue.remove(j)
                     self.training = True
@@ -80,34 +95,26 @@ class Track:
             io_.__exit__(None, None, None)
 
     def _train(self, batch: list[_Job]) -> None:
-        import torch
-
         s = batch[0].settings
-        device = s.get("device", "cuda" if torch.cuda.is_available() else "cpu")
-        envs = int(s.get("envs", 4096 if device == "cuda" else 8))
-        train = TrainConfig(
-            max_iterations=int(s.get("iterations", 3000 if device == "cuda" else 20)),
-            eval_interval=int(s.get("eval_interval", 100)),
-            time_budget_s=s.get("time_budget_s"),
-        )
+        device = resolve_device(s.device)
         robot = batch[0].io.robot
         log_dir = batch[0].io.scratch / "runs"
-        trainer = TrackingTrainer(
-            robot, [j.motion for j in batch], EnvConfig(num_envs=envs * len(batch)), train, device, log_dir,
-            seed=int(s.get("seed", 0)),
-        )  # fmt: skip
+        trainer = TrackingTrainer(robot, [j.motion for j in batch], s.env, s.train, device, log_dir, batch[0].ctx.seed)
         results = trainer.train()
         self.batches += 1
         for job, result in zip(batch, results, strict=True):
-            job.result = self._publish(job, result, packed=len(batch))
+            job.result = self._publish(job, result, packed=len(batch), device=device)
 
     @staticmethod
-    def _publish(job: _Job, result: TrackingResult, packed: int) -> StageResult:
+    def _publish(job: _Job, result: TrackingResult, packed: int, device: str) -> StageResult:
         run: Path = result.checkpoint.parent
-        for name in ("policy.onnx", "policy.json", "model.pt"):
-            job.io.publish(name.replace(".", "_"), run / name)
+        for filename, name in _POLICY_FILES.items():
+            job.io.publish(name, run / filename)
         e = result.evaluation
-        metrics = {**e.metrics(), "iterations": result.iterations, "train_seconds": result.seconds, "packed": packed}
+        metrics = {
+            **e.metrics(), "iterations": result.iterations, "train_seconds": result.seconds, "packed": packed,
+            "device": device,
+        }  # fmt: skip
         if result.success:
             return StageResult(outputs=job.io.outputs, metrics=metrics)
         length = job.motion.num_frames - 1
@@ -116,9 +123,3 @@ class Track:
             f"MPJPE {e.mpjpe_deg:.1f}°)"
         )
         return StageResult(passed=False, outputs=job.io.outputs, metrics=metrics, reason=reason)
-
-
-def _compatible(a: _Job, b: _Job) -> bool:
-    """Tries packed together share the env and training settings."""
-    keys = ("device", "envs", "iterations", "eval_interval", "time_budget_s", "robot")
-    return all(a.settings.get(k) == b.settings.get(k) for k in keys)

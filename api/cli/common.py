@@ -57,7 +57,8 @@ def _local_key(services: Services) -> str:
 
 
 @contextmanager
-def api_client(server: str | None, key: str | None) -> Iterator[httpx.Client]:
+def api_client(server: str | None, key: str | None, services: Services | None = None) -> Iterator[httpx.Client]:
+    """A client of a running server, or of the embedded control plane (``services``, built here if not given)."""
     if server:
         headers = {"Authorization": f"Bearer {key}"} if key else {}
         with httpx.Client(base_url=server.rstrip("/"), headers=headers, timeout=60) as client:
@@ -69,7 +70,7 @@ def api_client(server: str | None, key: str | None) -> Iterator[httpx.Client]:
 
     from api.app import create_app
 
-    services = load_services()
+    services = services or load_services()
     token = key or _local_key(services)
     with TestClient(create_app(services), headers={"Authorization": f"Bearer {token}"}) as client:
         yield client

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Annotated
 
+import httpx
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -17,7 +18,7 @@ console = Console()
 apikey_app = typer.Typer(help="Create, list and revoke API keys.", no_args_is_help=True)
 
 
-def _read_prompt_file(path: Path) -> list[object]:
+def read_prompt_file(path: Path) -> list[object]:
     """One prompt per line (.txt) or one JSON object/string per line (.jsonl); blank lines skipped."""
     try:
         lines = [line.strip() for line in path.read_text(encoding="utf-8").splitlines()]
@@ -44,6 +45,7 @@ def submit(
     candidates: Annotated[int, typer.Option(help="Candidate motions per prompt")] = 1,
     name: Annotated[str, typer.Option(help="Batch name")] = "",
     settings: Annotated[Path | None, typer.Option(help="JSON file of batch settings (gates, stages)")] = None,
+    preset: Annotated[str | None, typer.Option(help="Named settings under the batch's own: quick or cpu")] = None,
     idempotency_key: Annotated[str | None, typer.Option(help="Resubmitting with the same key is a no-op")] = None,
     server: str | None = ServerOption,
     key: str | None = KeyOption,
@@ -51,7 +53,7 @@ def submit(
     """Submit a batch of prompts."""
     items: list[object] = list(prompts or [])
     if file is not None:
-        items += _read_prompt_file(file)
+        items += read_prompt_file(file)
     body: dict[str, object] = {"name": name, "candidates_per_prompt": candidates}
     if items:
         body["prompts"] = items
@@ -59,6 +61,8 @@ def submit(
         body["propose"] = propose
     if settings is not None:
         body["settings"] = json.loads(settings.read_text())
+    if preset is not None:
+        body["preset"] = preset
     headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
     with api_client(server, key) as client:
         batch = check(client.post("/api/v1/batches", json=body, headers=headers))
@@ -73,8 +77,12 @@ def status(
 ) -> None:
     """Where every motion is: the gate funnel and per-state counts."""
     with api_client(server, key) as client:
-        stats = check(client.get("/api/v1/stats", params={"batch_id": batch_id} if batch_id else {}))
-        batches = check(client.get("/api/v1/batches", params={"limit": 20}))
+        show_status(client, batch_id, as_json)
+
+
+def show_status(client: httpx.Client, batch_id: int | None, as_json: bool) -> None:
+    stats = check(client.get("/api/v1/stats", params={"batch_id": batch_id} if batch_id else {}))
+    batches = check(client.get("/api/v1/batches", params={"limit": 20}))
     if as_json:
         console.print_json(json.dumps(stats))
         return

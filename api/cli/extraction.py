@@ -11,6 +11,7 @@ from rich.console import Console
 
 from api.cli.common import err, progress_bar
 from pipeline.extraction.extract import extract as run_extraction
+from pipeline.extraction.fit_file import FitRecord, save_fit
 from pipeline.extraction.keypoints import (
     DEFAULT_CHECKPOINT,
     KeypointDataset,
@@ -85,8 +86,11 @@ def extract(
     model: Annotated[
         Path, typer.Option(help="Keypoint model checkpoint (default: the built-in one)")
     ] = DEFAULT_CHECKPOINT,
+    fit: Annotated[
+        Path | None, typer.Option(help="Where to write the fit (fit.npz layout; default: OUT with .fit.npz)")
+    ] = None,
 ) -> None:
-    """Recover the 3D trajectory of a video and print its reprojection error summary."""
+    """Recover the 3D trajectory of a video, write it and its fit, and print the reprojection error summary."""
     robot = load_robot("go2")
     try:
         meta = VideoMeta.read(camera or video.with_suffix(".json"))
@@ -97,6 +101,7 @@ def extract(
         err.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(1) from exc
     write_native(result.fit.motion.with_meta(source=str(video)), out, robot.description.joints)
+    save_fit(FitRecord.of(result), fit or out.with_suffix(".fit.npz"))
     console.print(
         f"{out}: {result.fit.motion.num_frames} frames at 50 Hz; reprojection mean "
         f"{result.fit.mean_px:.2f} px, max {result.fit.max_px:.2f} px; feet planted "

@@ -1,7 +1,7 @@
 """``unimo run``: the whole pipeline on this machine — prompts in, a dataset out.
 
 Embedded defaults: SQLite under UNIMO_HOME, Ray on this machine, the built-in proposer, the `sim`
-generator, built-in gates and models, tracking on the CPU with a small budget (a GPU when present).
+generator, built-in gates and models; tracking on the GPU when there is one, else the ``cpu`` preset.
 """
 
 from __future__ import annotations
@@ -11,27 +11,18 @@ import time
 from pathlib import Path
 from typing import Annotated
 
+import torch
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from api.cli.common import api_client, check, err, load_services
-from api.cli.control import _read_prompt_file, status
+from api.cli.common import api_client, check, err
+from api.cli.control import read_prompt_file, show_status
 from services import queries
-from services.acceptance import DatasetAcceptor
-from services.dispatcher import Dispatcher
+from services.engine import build_engine
 from services.lifecycle import STAGES
-from workers import runtime
-from workers.pipeline import default_pipeline
 
 console = Console()
-
-# Small enough for a laptop or CI: half-resolution video, a shorter fit, a few tracking iterations.
-QUICK_STAGES = {
-    "generating": {"resolution_scale": 0.5},
-    "extracting": {"fit_iterations": 120, "contact_iterations": 60},
-    "tracking": {"envs": 4, "iterations": 2, "eval_interval": 2},
-}
 
 
 def run(
@@ -41,32 +32,30 @@ def run(
     ] = None,
     candidates: Annotated[int, typer.Option(help="Candidate motions per prompt")] = 1,
     settings: Annotated[Path | None, typer.Option(help="JSON file of batch settings (gates, stages)")] = None,
-    quick: Annotated[bool, typer.Option(help="Tiny stage settings (smoke test: minutes on a laptop)")] = False,
+    quick: Annotated[bool, typer.Option(help="The quick preset: a smoke test in minutes on a laptop")] = False,
     seed: Annotated[int, typer.Option(help="Seed of the proposer and the generator")] = 0,
     name: Annotated[str, typer.Option(help="Batch name")] = "unimo run",
 ) -> None:
     """Run the whole pipeline on a batch of prompts and print the gate funnel and the dataset path."""
-    services = load_services()
+    engine = build_engine()
+    services = engine.services
     batch_settings: dict = json.loads(settings.read_text()) if settings else {}
-    if quick:
-        stages = batch_settings.setdefault("stages", {})
-        for stage, values in QUICK_STAGES.items():
-            stages[stage] = {**values, **stages.get(stage, {})}
     batch_settings.setdefault("seed", seed)
-    body: dict[str, object] = {"name": name, "candidates_per_prompt": candidates, "settings": batch_settings}
+    preset = "quick" if quick else (None if torch.cuda.is_available() else "cpu")
+    body: dict[str, object] = {
+        "name": name, "candidates_per_prompt": candidates, "settings": batch_settings, "preset": preset,
+    }  # fmt: skip
     if file is not None:
-        body["prompts"] = _read_prompt_file(file)
+        body["prompts"] = read_prompt_file(file)
     else:
         body["propose"] = prompts
-    with api_client(None, None) as client:
+    with api_client(None, None, services) as client:
         batch = check(client.post("/api/v1/batches", json=body))
     batch_id, total = batch["id"], batch["motions"]
-    err.print(f"batch {batch_id}: {batch['prompts']} prompts, {total} motions")
+    note = f", preset {preset}" + (" (no GPU here)" if preset == "cpu" else "") if preset else ""
+    err.print(f"batch {batch_id}: {batch['prompts']} prompts, {total} motions{note}")
 
-    specs = default_pipeline(services.settings.stage_resources)
-    runtime.connect(services.settings.ray_address, services.settings.ray_num_cpus)
-    acceptor = DatasetAcceptor(services.artifacts, services.dataset)
-    dispatcher = Dispatcher(services.db, specs, services.artifacts, services.settings, acceptor=acceptor)
+    dispatcher = engine.dispatcher()
     progress = Progress(
         TextColumn("{task.description:>15}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[note]}"),
         TimeElapsedColumn(), console=err,
@@ -104,5 +93,6 @@ def run(
         raise typer.Exit(130) from None
     else:
         dispatcher.stop(release=True)
-    status(batch_id=batch_id, as_json=False, server=None, key=None)
+    with api_client(None, None, services) as client:
+        show_status(client, batch_id, as_json=False)
     console.print(f"dataset: {services.dataset.root} ({'finished' if finished else 'stopped early'})")

@@ -11,6 +11,8 @@ from rich.console import Console
 from rich.table import Table
 
 from api.cli.common import err, progress_bar
+from pipeline.identity.finetune import FinetuneConfig
+from pipeline.identity.wan_lora import StepSettings
 
 finetune_app = typer.Typer(help="Fine-tune video models on the robot.", no_args_is_help=True)
 eval_app = typer.Typer(help="Evaluate generated data.", no_args_is_help=True)
@@ -23,42 +25,48 @@ def finetune_wan22(
     weights: Annotated[Path, typer.Option(help="Local Wan2.2-I2V-A14B diffusers folder")],
     out: Annotated[Path, typer.Option("-o", "--out", help="LoRA folder (resumes from its checkpoints)")],
     dinov2: Annotated[Path, typer.Option(help="Local DINOv2 folder (transformers) for the bank and the IC loss")],
-    steps: Annotated[int, typer.Option()] = 2000,
-    learning_rate: Annotated[float, typer.Option()] = 1e-4,
-    rank: Annotated[int, typer.Option(help="LoRA rank")] = 32,
-    ic_weight: Annotated[float, typer.Option(help="λ of the IC term")] = 0.5,
-    ic_frames: Annotated[int, typer.Option(help="Decoded frames the IC term looks at")] = 8,
+    steps: Annotated[int, typer.Option()] = FinetuneConfig.steps,
+    learning_rate: Annotated[float, typer.Option()] = FinetuneConfig.learning_rate,
+    rank: Annotated[int, typer.Option(help="LoRA rank")] = FinetuneConfig.rank,
+    ic_weight: Annotated[float, typer.Option(help="λ of the IC term")] = StepSettings.ic_weight,
+    ic_frames: Annotated[int, typer.Option(help="Decoded frames the IC term looks at")] = StepSettings.ic_frames,
     ic_latent_frames: Annotated[
         int | None, typer.Option(help="Decode only the first k latent frames for the IC term (memory)")
     ] = None,
-    caption_dropout: Annotated[float, typer.Option(help="Share of steps on the empty prompt")] = 0.0,
+    caption_dropout: Annotated[
+        float, typer.Option(help="Share of steps on the empty prompt")
+    ] = StepSettings.caption_dropout,
     margin: Annotated[float | None, typer.Option(help="IC margin (default: calibrated)")] = None,
     baseline_videos: Annotated[Path | None, typer.Option(help="Calibrate the margin on these generations")] = None,
     bank: Annotated[Path | None, typer.Option(help="A bank.pt to use instead of building one")] = None,
-    bank_size: Annotated[int, typer.Option()] = 20,
-    frames: Annotated[int, typer.Option(help="Frames per clip (4k + 1)")] = 81,
-    width: Annotated[int, typer.Option()] = 832,
-    height: Annotated[int, typer.Option()] = 480,
-    checkpoint_every: Annotated[int, typer.Option()] = 200,
-    dtype: Annotated[str, typer.Option(help="Frozen weights: bfloat16, float16 or float32")] = "bfloat16",
-    mixed_precision: Annotated[str, typer.Option(help="no, bf16 or fp16 (accelerate)")] = "no",
-    max_sequence_length: Annotated[int, typer.Option()] = 512,
-    seed: Annotated[int, typer.Option()] = 0,
+    bank_size: Annotated[int, typer.Option()] = FinetuneConfig.bank_size,
+    frames: Annotated[
+        int, typer.Option(help="Frames of the training window (4k + 1); longer clips are left out")
+    ] = FinetuneConfig.num_frames,
+    fps: Annotated[float, typer.Option(help="Frame rate of the training window")] = FinetuneConfig.fps,
+    width: Annotated[int, typer.Option()] = FinetuneConfig.width,
+    height: Annotated[int, typer.Option()] = FinetuneConfig.height,
+    checkpoint_every: Annotated[int, typer.Option()] = FinetuneConfig.checkpoint_every,
+    dtype: Annotated[str, typer.Option(help="Frozen weights: bfloat16, float16 or float32")] = FinetuneConfig.dtype,
+    mixed_precision: Annotated[
+        str, typer.Option(help="no, bf16 or fp16 (accelerate)")
+    ] = FinetuneConfig.mixed_precision,
+    max_sequence_length: Annotated[int, typer.Option()] = FinetuneConfig.max_sequence_length,
+    seed: Annotated[int, typer.Option()] = FinetuneConfig.seed,
 ) -> None:
     """Train the robot LoRA on the low-noise expert with L_FM + λ·L_IC.
 
     Several GPUs: `accelerate launch -m api.cli.main finetune wan22 ...` (one process per GPU).
     """
     from pipeline.identity.encoders import Dinov2Encoder
-    from pipeline.identity.finetune import FinetuneConfig, Finetuner, load_bank
+    from pipeline.identity.finetune import Finetuner, load_bank
     from pipeline.identity.finetune_data import FinetuneDataError, read_finetune_set
     from pipeline.identity.video_metrics import list_clips
-    from pipeline.identity.wan_lora import StepSettings
 
     if (frames - 1) % 4:
         raise typer.BadParameter(f"must be 4k + 1, got {frames}", param_hint="--frames")
     cfg = FinetuneConfig(
-        steps=steps, learning_rate=learning_rate, rank=rank, num_frames=frames, width=width, height=height,
+        steps=steps, learning_rate=learning_rate, rank=rank, num_frames=frames, fps=fps, width=width, height=height,
         step=StepSettings(ic_weight=ic_weight, ic_frames=ic_frames, ic_latent_frames=ic_latent_frames,
                           caption_dropout=caption_dropout),
         bank_size=bank_size, margin=margin,

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import mimetypes
-
 from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import StreamingResponse
 
 from api.deps import ReadAccess, ServicesDep
-from workers.artifacts import ArtifactError, check_key
+from services.downloads import InvalidKey, NotFound, open_artifact
 
 router = APIRouter(prefix="/artifacts", tags=["artifacts"], dependencies=[ReadAccess])
 
@@ -21,22 +19,17 @@ router = APIRouter(prefix="/artifacts", tags=["artifacts"], dependencies=[ReadAc
 )
 def download_artifact(key: str, services: ServicesDep) -> StreamingResponse:
     try:
-        check_key(key)
-    except ArtifactError as exc:
+        download = open_artifact(services.artifacts, key)
+    except InvalidKey as exc:
         raise HTTPException(status.HTTP_400_BAD_REQUEST, str(exc)) from exc
-    store = services.artifacts
-    if not store.exists(key):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"artifact {key!r} not found")
-    media = mimetypes.guess_type(key)[0] or "application/octet-stream"
-
-    def chunks():
-        with store.open(key) as fh:
-            while block := fh.read(1 << 20):
-                yield block
-
-    name = key.rsplit("/", 1)[-1]
+    except NotFound as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
     return StreamingResponse(
-        chunks(),
-        media_type=media,
-        headers={"Content-Length": str(store.size(key)), "Content-Disposition": f'inline; filename="{name}"'},
+        download.chunks(),
+        media_type=download.media_type,
+        headers={
+            "Content-Length": str(download.size),
+            "Content-Disposition": f'attachment; filename="{download.name}"',
+            "X-Content-Type-Options": "nosniff",
+        },
     )

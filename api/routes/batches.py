@@ -11,11 +11,11 @@ from sqlalchemy.orm import Session
 from api.deps import IdPath, IdQuery, ReadAccess, ServicesDep, SessionDep, WriteKey
 from api.schemas.actions import BatchCreate
 from api.schemas.responses import BatchOut, BatchPage
-from pipeline.prompts.proposal import ProposalError
-from services import queries, records
+from services import batches, queries, records
+from services.batch_settings import SettingsError
+from services.batches import BatchRequest, NoProposer, ProposerFailed
 from services.lifecycle import TERMINAL
 from services.models import Batch, Prompt
-from services.records import PromptIn
 
 router = APIRouter(prefix="/batches", tags=["batches"])
 
@@ -55,21 +55,13 @@ def submit_batch(
     errors = body.limit_errors(limits.max_prompts_per_batch, limits.max_prompt_chars)
     if errors:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "; ".join(errors))
-    if body.propose is not None:
-        if services.proposer is None:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "no prompt proposer is configured")
-        try:
-            prompts = services.proposer(body.propose, body.settings.seed)
-        except ProposalError as exc:  # the LLM endpoint is down or talks nonsense: say so, keep nothing
-            raise HTTPException(status.HTTP_502_BAD_GATEWAY, f"prompt proposer failed: {exc}") from exc
-    else:
-        prompts = [
-            PromptIn(p.text, {k: v for k, v in (("instruction", p.instruction), ("description", p.description)) if v})
-            for p in body.prompts
-        ]  # type: ignore[union-attr]
-    batch, created = records.create_batch(
-        session, prompts, body.settings.record(), body.candidates_per_prompt, body.name, idempotency_key, key.id
-    )
+    request = BatchRequest(body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name)
+    try:
+        batch, created = batches.submit(session, services, request, key.id, idempotency_key)
+    except (SettingsError, NoProposer) as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
+    except ProposerFailed as exc:  # the LLM endpoint is down or talks nonsense: say so, keep nothing
+        raise HTTPException(status.HTTP_502_BAD_GATEWAY, str(exc)) from None
     if not created:
         response.status_code = status.HTTP_200_OK
     session.flush()

@@ -2,19 +2,29 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from pipeline.prompts.proposal import BehaviourCall, Proposal
 from services.batch_settings import BatchSettings
+from services.presets import PRESETS, PresetName, with_preset
 
 
 class PromptSpec(BaseModel):
+    """A prompt as written; every text reaches the generator and the dataset unchanged."""
+
     model_config = ConfigDict(extra="forbid")
 
     text: str = Field(min_length=1, description="The motion prompt")
+    generation_prompt: str | None = Field(None, description="The structured prompt for the video model")
     instruction: str | None = Field(None, description="Spoken command, e.g. 'Sit down and wave your paw'")
     description: str | None = Field(None, description="Fine-grained description of the motion")
+    behaviours: list[BehaviourCall] = Field(
+        default_factory=list, description="A program of the built-in vocabulary (only the sim generator needs one)"
+    )
 
-    @field_validator("text", "instruction", "description")
+    @field_validator("text", "generation_prompt", "instruction", "description")
     @classmethod
     def _clean(cls, value: str | None) -> str | None:
         if value is None:
@@ -23,8 +33,20 @@ class PromptSpec(BaseModel):
             raise ValueError("must not contain NUL characters")
         return value.strip()
 
+    @field_validator("text")
+    @classmethod
+    def _not_blank(cls, value: str) -> str:
+        if not value:
+            raise ValueError("must not be blank")
+        return value
+
     def longest(self) -> int:
-        return max(len(self.text), len(self.instruction or ""), len(self.description or ""))
+        texts = (self.text, self.generation_prompt, self.instruction, self.description)
+        return max(len(t or "") for t in texts)
+
+    def proposal(self) -> Proposal:
+        texts = (self.generation_prompt, self.description, self.instruction)
+        return Proposal.written(self.text, *texts, tuple(self.behaviours))
 
 
 class BatchCreate(BaseModel):
@@ -33,17 +55,35 @@ class BatchCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field("", max_length=200)
-    prompts: list[PromptSpec | str] = Field(default_factory=list)
+    prompts: list[PromptSpec] = Field(default_factory=list, description="Prompts, as text or PromptSpec objects")
     propose: int | None = Field(None, ge=1, description="Ask the prompt proposer for this many prompts")
     candidates_per_prompt: int = Field(1, ge=1, le=16, description="Candidate motions per prompt (oversampling)")
+    preset: PresetName | None = Field(None, description="Named settings under this batch's own (quick, cpu)")
     settings: BatchSettings = Field(default_factory=BatchSettings)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        """The preset's settings under the batch's own, before either is validated."""
+        if isinstance(data, dict) and isinstance(data.get("preset"), str) and data["preset"] in PRESETS:
+            own = data.get("settings") or {}
+            if isinstance(own, dict):
+                data = {**data, "settings": with_preset(data["preset"], own)}
+        return data
+
+    @field_validator("prompts", mode="before")
+    @classmethod
+    def _texts(cls, value: Any) -> Any:
+        return [{"text": p} if isinstance(p, str) else p for p in value] if isinstance(value, list) else value
 
     @model_validator(mode="after")
     def _one_source(self) -> BatchCreate:
         if bool(self.prompts) == (self.propose is not None):
             raise ValueError("give either a non-empty 'prompts' list or 'propose', not both or neither")
-        self.prompts = [PromptSpec(text=p) if isinstance(p, str) else p for p in self.prompts]
         return self
+
+    def proposals(self) -> list[Proposal]:
+        return [p.proposal() for p in self.prompts]
 
     def limit_errors(self, max_prompts: int, max_chars: int) -> list[str]:
         """Deployment limits (from the settings), checked by the route."""
@@ -51,7 +91,7 @@ class BatchCreate(BaseModel):
         count = len(self.prompts) or (self.propose or 0)
         if count > max_prompts:
             errors.append(f"at most {max_prompts} prompts per batch, got {count}")
-        long = [i for i, p in enumerate(self.prompts) if isinstance(p, PromptSpec) and p.longest() > max_chars]
+        long = [i for i, p in enumerate(self.prompts) if p.longest() > max_chars]
         if long:
             errors.append(
                 f"prompts {long[:10]} are longer than {max_chars} characters (at most {max_chars} characters)"

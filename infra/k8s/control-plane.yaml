@@ -22,6 +22,10 @@ spec:
             - {name: UNIMO_RAY_ADDRESS, value: "ray://unimo-head-svc:10001"}
             - name: UNIMO_STAGE_RESOURCES
               value: '{"generating": {"resources": {"gpu_generation": 1}}, "tracking": {"num_gpus": 1, "resources": {"gpu_tracking": 1}, "max_concurrency": 8}}'
+            # What batches may name: weights on the shared volume; endpoints (with their keys) from a Secret.
+            - {name: UNIMO_MODELS, value: '{"wan22": {"wan22": "/data/weights/Wan2.2-I2V-A14B"}}'}
+            - name: UNIMO_ENDPOINTS
+              valueFrom: {secretKeyRef: {name: unimo-endpoints, key: endpoints.json, optional: true}}
           readinessProbe: {httpGet: {path: /api/v1/health, port: 8000}}
           volumeMounts: [{name: data, mountPath: /data}]
       volumes: [{name: data, persistentVolumeClaim: {claimName: unimo-data}}]

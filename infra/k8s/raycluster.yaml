@@ -43,7 +43,6 @@ spec:
           containers:
             - name: ray-worker
               image: unimo:latest
-              env: [{name: UNIMO_WAN_WEIGHTS, value: /data/weights/Wan2.2-I2V-A14B}]
               resources:
                 requests: {cpu: "8", memory: 96Gi, nvidia.com/gpu: "1"}
                 limits: {cpu: "8", memory: 96Gi, nvidia.com/gpu: "1"}

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
+from pydantic import ConfigDict
 
+from pipeline.devices import check_device
 from pipeline.extraction.fitting import FitResult, FitSettings, KinematicFitter
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.video_io import VideoMeta, read_clip
@@ -14,15 +17,35 @@ from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
 
 
+@dataclass(frozen=True)
+class ExtractionSettings:
+    """The extraction stage's settings for a batch. The keypoint model is named, never given as a path:
+    ``default`` is the checkpoint in the repository, other names are registered by the deployment."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    model: str = "default"
+    device: str = "auto"
+    fit: FitSettings = field(default_factory=FitSettings)
+
+    def __post_init__(self) -> None:
+        check_device(self.device)
+
+
 @dataclass
 class Extraction:
     fit: FitResult
-    keypoints: object  # (T, K, 2) detected pixels
+    keypoints: np.ndarray  # (T, K, 2) detected pixels
     meta: VideoMeta
 
 
 def extract(
-    robot: Robot, detector: KeypointDetector, video: Path, meta: VideoMeta, settings: FitSettings | None = None
+    robot: Robot,
+    detector: KeypointDetector,
+    video: Path,
+    meta: VideoMeta,
+    settings: FitSettings | None = None,
+    device: str = "cpu",
 ) -> Extraction:
     frames = read_clip(video, meta)
     fps = meta.fps
@@ -32,5 +55,5 @@ def extract(
     fk = ForwardKinematics(robot, dtype=torch.float64)
     first = camera.project_np(fk.landmarks(torch.as_tensor(robot.default_state())).numpy())  # frame 0: standing
     keypoints, confidence = detector.track(frames, first)
-    fit = KinematicFitter(robot, settings).fit(keypoints, confidence, camera, fps)
-    return Extraction(fit, keypoints, meta)
+    fit = KinematicFitter(robot, settings, device).fit(keypoints, confidence, camera, fps)
+    return Extraction(fit, np.asarray(keypoints), meta)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 import torch
+from pydantic import ConfigDict
 
 from pipeline import rotations as rot
 from pipeline.motion import Motion
@@ -29,6 +30,8 @@ from pipeline.robot.model import Robot
 
 @dataclass(frozen=True)
 class FitSettings:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     iterations: int = 300
     contact_iterations: int = 150
     learning_rate: float = 0.02
@@ -47,7 +50,6 @@ class FitSettings:
     swap_ratio: float = 0.5
     swap_min_px: float = 8.0
     output_fps: float = 50.0
-    device: str = "cpu"
 
 
 @dataclass
@@ -69,12 +71,13 @@ class FitResult:
 
 
 class KinematicFitter:
-    def __init__(self, robot: Robot, settings: FitSettings | None = None):
+    def __init__(self, robot: Robot, settings: FitSettings | None = None, device: str = "cpu"):
         self.robot = robot
         self.settings = settings or FitSettings()
-        self.fk = ForwardKinematics(robot, dtype=torch.float64, device=self.settings.device)
+        self.device = device
+        self.fk = ForwardKinematics(robot, dtype=torch.float64, device=device)
         d = robot.description
-        stand = torch.as_tensor(robot.default_state(), device=self.settings.device)
+        stand = torch.as_tensor(robot.default_state(), device=device)
         # Landmarks fixed on the anchor body give the root pose by PnP.
         self.rigid = np.array([i for i, lm in enumerate(d.landmarks) if self._rigid_on_anchor(lm)])
         poses = self.fk(stand)
@@ -141,7 +144,7 @@ class KinematicFitter:
     # --- stage 2: everything at once -----------------------------------------------------------
     def fit(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera, fps: float) -> FitResult:
         s = self.settings
-        dev = s.device
+        dev = self.device
         keypoints = np.asarray(keypoints, dtype=np.float64)
         confidence = np.where(np.asarray(confidence) >= s.min_confidence, np.asarray(confidence), 0.0)
         frames = len(keypoints)

@@ -109,3 +109,8 @@ class ClipEmbedder:
             pixels = self._preprocess(frames[i : i + self.batch_size])
             out.append(self.model(pixel_values=pixels).image_embeds.float().cpu().numpy())
         return _unit(np.concatenate(out))
+
+
+def calibrated_threshold(builtin: bool) -> float:
+    """The calibrated similarity threshold of the built-in embedder, or of CLIP."""
+    return SilhouetteEmbedder.default_threshold if builtin else ClipEmbedder.default_threshold

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import ConfigDict
 
 from pipeline.gates.decision import GateDecision
 from pipeline.motion.velocity import angular_velocity
@@ -17,6 +18,10 @@ from pipeline.motion.velocity import angular_velocity
 
 @dataclass(frozen=True)
 class Plausibility:
+    """The geometric stage's trajectory sanity limits (its reprojection limits are gate thresholds)."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     max_root_height_m: float = 1.5
     min_root_height_m: float = -0.05
     max_root_speed: float = 6.0  # m/s

@@ -14,12 +14,13 @@ A VLM judge (``pipeline.gates.vlm_judge``) can be added after them; a clip passe
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
 import cv2
 import numpy as np
+from pydantic import ConfigDict
 
 from pipeline.gates.decision import GateDecision
 from pipeline.generation.render import SceneRenderer
@@ -53,6 +54,10 @@ class Screener(Protocol):
 
 @dataclass(frozen=True)
 class ScreenSettings:
+    """The built-in checks' limits."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
     foreground_level: int = 28  # per-channel difference from the plate that counts as robot
     min_area_share: float = 0.35  # of frame 0's silhouette area: below, the robot is missing
     max_area_share: float = 2.5  # above: something else has appeared or the robot has grown
@@ -64,6 +69,32 @@ class ScreenSettings:
     max_background_change: float = 6.0  # mean absolute difference outside the silhouettes, grey levels
     min_motion_share: float = 0.04  # largest silhouette change to frame 0, share of its area
     frame_stride: int = 2  # every n-th frame is checked (and always the last)
+
+
+@dataclass(frozen=True)
+class VLMJudgeSettings:
+    """The VLM judge, by the name of a chat endpoint the deployment configures (``UNIMO_ENDPOINTS``): a batch
+    never carries a URL or a key."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    endpoint: str
+    min_score: float = 6.0  # every criterion (1–10) must reach it
+    frames: int = 8  # sampled evenly through the clip
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.min_score <= 10 or self.frames < 1:
+            raise ValueError("min_score must be in [1, 10] and frames ≥ 1")
+
+
+@dataclass(frozen=True)
+class ScreeningSettings:
+    """The screening stage's settings for a batch: the built-in checks, then optionally the VLM judge."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    checks: ScreenSettings = field(default_factory=ScreenSettings)
+    vlm: VLMJudgeSettings | None = None
 
 
 class BuiltinScreener:

@@ -6,13 +6,35 @@ n-th frame of both, embed them and compare: passes when the mean cosine similari
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
+import numpy as np
+from pydantic import ConfigDict
+
+from pipeline.devices import check_device
 from pipeline.gates.decision import GateDecision
 from pipeline.gates.embedders import ImageEmbedder
 from pipeline.generation.render import SceneRenderer
 from pipeline.robot.camera import Camera
 from pipeline.robot.model import Robot
+
+
+@dataclass(frozen=True)
+class SemanticSettings:
+    """The semantic stage's settings for a batch: ``silhouette`` (built in) or the name of a CLIP model the
+    deployment registers (``UNIMO_MODELS``); its similarity threshold is a gate threshold."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    embedder: str = "silhouette"
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        check_device(self.device)
+
+    @property
+    def builtin(self) -> bool:
+        return self.embedder == "silhouette"
 
 
 def rerender(robot: Robot, states: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:

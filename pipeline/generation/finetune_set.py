@@ -50,15 +50,25 @@ def export_finetune_set(
     seed: int = 0,
     fps: float = 24.0,
     progress: Callable[[int, int], None] | None = None,
+    max_seconds: float | None = None,
+    motions: int | None = None,
 ) -> Path:
+    """The first ``motions`` proposals (default: all) whose choreography lasts at most ``max_seconds`` (the
+    training window: a longer clip would be left out of fine-tuning), each from every view."""
     out_dir = Path(out_dir)
     (out_dir / "videos").mkdir(parents=True, exist_ok=True)
     generator = SimGenerator(robot, fps=fps)
     cameras = orbit_views(robot, views, seed)
     rows = []
-    total, done = len(proposals) * len(cameras), 0
+    wanted = len(proposals) if motions is None else motions
+    total, done, kept = wanted * len(cameras), 0, 0
     for i, proposal in enumerate(proposals):
+        if kept == wanted:
+            break
         motion = resample(generator.choreographer(proposal, seed=seed + i).motion, fps)
+        if max_seconds is not None and motion.duration > max_seconds:
+            continue
+        kept += 1
         for v, camera in enumerate(cameras):
             name = f"{i:05d}_view{v:02d}"
             with SceneRenderer(robot, camera, antialias=True) as renderer:
@@ -78,6 +88,8 @@ def export_finetune_set(
             done += 1
             if progress is not None:
                 progress(done, total)
+    if kept < wanted:
+        raise ValueError(f"only {kept} of the proposals fit {max_seconds} s; propose more")
     with (out_dir / "metadata.csv").open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=["video", "prompt"])
         writer.writeheader()

@@ -12,18 +12,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
 import torch
+from pydantic import ConfigDict
 
+from pipeline.devices import check_device, resolve_device
 from pipeline.generation.backend import GeneratedVideo, canonical_reference, prompt_record
 from pipeline.generation.video_io import VideoMeta, write_mp4
 from pipeline.prompts.proposal import Proposal
 from pipeline.robot.camera import Camera
 from pipeline.robot.model import Robot
 
-WAN_FPS = 16.0  # Wan2.2's native frame rate
 NEGATIVE_PROMPT = (
     "camera motion, zoom, cut, blurry, distorted robot, extra legs, missing legs, melting, morphing, "
     "changing colour, text, watermark, low quality"
@@ -32,24 +34,37 @@ NEGATIVE_PROMPT = (
 
 @dataclass(frozen=True)
 class WanSettings:
-    weights: str  # local diffusers directory; nothing is downloaded
-    lora: str | None = None  # directory or file from ``unimo finetune wan22``
+    """A batch's Wan2.2 settings. Weights are named, never given as paths: ``model`` and ``lora`` are names
+    the deployment registers (``UNIMO_MODELS``), so a client can neither read nor load a file of its choice.
+
+    The clip defaults are the paper's: 832×480 at 24 fps, 241 frames (10 s; frame counts are 4k + 1 for the
+    VAE's temporal stride). Wan2.2-I2V-A14B was trained on 81 frames at 16 fps: longer clips work but cost
+    memory and time roughly in proportion to the frame count, and drift more; ``num_frames`` sets the length.
+    """
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    model: str = "wan22"  # registered Wan2.2-I2V-A14B directory (diffusers layout)
+    lora: str | None = None  # registered LoRA from ``unimo finetune wan22``
     width: int = 832
     height: int = 480
-    num_frames: int = 81  # 4k + 1 (the VAE's temporal stride)
-    fps: float = WAN_FPS
+    num_frames: int = 241
+    fps: float = 24.0
     steps: int = 40
     guidance: float = 3.5
     guidance_low_noise: float = 3.5
     max_sequence_length: int = 512
-    device: str | None = None  # default: cuda when present
-    dtype: str = "bfloat16"
+    device: str = "auto"
+    dtype: Literal["bfloat16", "float16", "float32"] = "bfloat16"
 
     def __post_init__(self) -> None:
-        if (self.num_frames - 1) % 4:
+        if self.num_frames < 5 or (self.num_frames - 1) % 4:
             raise ValueError(f"num_frames must be 4k + 1 (Wan's VAE), got {self.num_frames}")
-        if self.width % 16 or self.height % 16:
+        if self.width % 16 or self.height % 16 or min(self.width, self.height) < 16:
             raise ValueError(f"width and height must be multiples of 16, got {self.width}×{self.height}")
+        if self.fps <= 0 or self.steps < 1:
+            raise ValueError("fps must be positive and steps ≥ 1")
+        check_device(self.device)
 
 
 def torch_dtype(name: str) -> torch.dtype:
@@ -84,22 +99,26 @@ def load_robot_lora(pipe, lora: str | Path) -> None:
 
 
 class WanGenerator:
+    """Wan2.2 with the settings of a batch; ``weights`` and ``lora`` are the local paths the deployment
+    registers under the settings' names."""
+
     name = "wan22"
 
-    def __init__(self, robot: Robot, settings: WanSettings):
+    def __init__(self, robot: Robot, settings: WanSettings, weights: str | Path, lora: str | Path | None = None):
         self.robot = robot
         self.settings = settings
+        self.weights, self.lora = Path(weights), (Path(lora) if lora is not None else None)
         self._pipe = None
 
     @property
     def device(self) -> str:
-        return self.settings.device or ("cuda" if torch.cuda.is_available() else "cpu")
+        return resolve_device(self.settings.device)
 
     def pipe(self):
         if self._pipe is None:
-            pipe = load_wan_pipeline(self.settings.weights, torch_dtype(self.settings.dtype))
-            if self.settings.lora:
-                load_robot_lora(pipe, self.settings.lora)
+            pipe = load_wan_pipeline(self.weights, torch_dtype(self.settings.dtype))
+            if self.lora is not None:
+                load_robot_lora(pipe, self.lora)
             pipe.set_progress_bar_config(disable=True)
             self._pipe = pipe.to(self.device)
         return self._pipe
@@ -154,6 +173,6 @@ class WanGenerator:
             prompt=prompt_record(proposal),
             generator=self.name,
             robot=self.robot.description.name,
-            extra={"weights": str(s.weights), "lora": s.lora, "steps": s.steps, "guidance": s.guidance},
+            extra={"model": s.model, "lora": s.lora, "steps": s.steps, "guidance": s.guidance},
         )
         return GeneratedVideo(out_dir / "video.mp4", meta, meta.write(out_dir / "video.json"), None)

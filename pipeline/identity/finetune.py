@@ -26,7 +26,7 @@ import torch
 from pipeline.generation.wan import load_wan_pipeline, torch_dtype
 from pipeline.identity.bank import build_bank, greedy_cover_order, report
 from pipeline.identity.encoders import ImageEncoder
-from pipeline.identity.finetune_data import ClipDataset, read_finetune_set
+from pipeline.identity.finetune_data import ClipDataset, FinetuneDataError, fitting_clips, read_finetune_set
 from pipeline.identity.loss import calibrate_margin, nearest_bank_similarity
 from pipeline.identity.video_metrics import frame_features
 from pipeline.identity.wan_lora import LowNoiseStep, StepSettings, add_robot_lora
@@ -38,8 +38,9 @@ class FinetuneConfig:
     learning_rate: float = 1e-4
     rank: int = 32
     batch_size: int = 1
-    num_frames: int = 81
-    fps: float = 16.0
+    # The training window: the generator's clip (832×480, 24 fps, 241 frames); longer clips are left out.
+    num_frames: int = 241
+    fps: float = 24.0
     height: int = 480
     width: int = 832
     step: StepSettings = field(default_factory=StepSettings)
@@ -122,7 +123,12 @@ class Finetuner:
         device = accelerator.device
         torch.manual_seed(cfg.seed + accelerator.process_index)
         random.seed(cfg.seed + accelerator.process_index)
-        clips = read_finetune_set(self.data_dir)
+        clips, too_long = fitting_clips(read_finetune_set(self.data_dir), cfg.num_frames, cfg.fps)
+        window = f"{cfg.num_frames} frames at {cfg.fps:g} fps"
+        if too_long:
+            log(f"left out {len(too_long)} clips longer than the window ({window}); e.g. {too_long[0].video.name}")
+        if not clips:
+            raise FinetuneDataError(f"{self.data_dir}: no clip fits the training window ({window})")
         self.out_dir.mkdir(parents=True, exist_ok=True)
         encoder = self.encoder.to(device)
         kept = self.bank is None and bool(_checkpoints(self.out_dir)) and (self.out_dir / "bank.pt").is_file()

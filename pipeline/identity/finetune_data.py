@@ -2,7 +2,9 @@
 
 Every clip starts at its frame 0 — the robot standing in its default pose, which is the image the I2V
 model is conditioned on — and is resampled to the model's frame rate and size. A clip shorter than the
-window holds its last frame (the robot staying put), so no clip is dropped silently for being short.
+window holds its last frame (the robot staying put), so no clip is dropped silently for being short. A clip
+longer than the window is left out (``fitting_clips``): cut, it would teach the model that its prompt's
+whole motion happens in part of the time.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import imageio_ffmpeg
 import numpy as np
 import torch
 
@@ -52,6 +55,25 @@ def read_finetune_set(root: str | Path) -> list[TrainingClip]:
     if not clips:
         raise FinetuneDataError(f"{index}: no clips")
     return clips
+
+
+def clip_seconds(clip: TrainingClip) -> float:
+    try:
+        _, seconds = imageio_ffmpeg.count_frames_and_secs(str(clip.video))
+    except (RuntimeError, OSError) as exc:
+        raise FinetuneDataError(f"{clip.video}: unreadable video ({type(exc).__name__})") from exc
+    return float(seconds)
+
+
+def fitting_clips(
+    clips: list[TrainingClip], num_frames: int, fps: float
+) -> tuple[list[TrainingClip], list[TrainingClip]]:
+    """(clips that fit the training window of ``num_frames`` at ``fps``, clips longer than it)."""
+    window = num_frames / fps + 0.5 / fps  # half a frame of slack for rounding in the container
+    fit, too_long = [], []
+    for clip in clips:
+        (fit if clip_seconds(clip) <= window else too_long).append(clip)
+    return fit, too_long
 
 
 def frame_indices(source_fps: float, available: int, num_frames: int, fps: float) -> np.ndarray:

@@ -1,8 +1,12 @@
-"""A proposal: a short behaviour program plus the three texts the pipeline needs.
+"""A proposal: the three texts the pipeline needs, and the behaviour program when one is known.
 
 - ``generation_prompt``: the paper's structured form for the video model,
 - ``description``: what a viewer should see, in detail,
 - ``instruction``: the spoken command ("Sit down, then wave your left front paw twice").
+
+What a user or an LLM wrote travels unchanged (``Proposal.written``, ``details``/``from_details``): prompts are
+open-vocabulary. Only the embedded ``sim`` generator needs a behaviour program from the 44-behaviour
+vocabulary (``Proposal.program``), which it parses from the text when none was given.
 """
 
 from __future__ import annotations
@@ -11,12 +15,19 @@ import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from pydantic import ConfigDict
+
 from pipeline.prompts.vocabulary import AMPLITUDES, BY_NAME, REPETITION_WORDS, TEMPOS, VOCABULARY, Behaviour
 
 ROBOT_PHRASE = "the silver quadruped robot dog"
 GENERATION_TEMPLATE = (
     "Using the given image as the first and last frame, generate a video of {robot} {action}, keeping camera "
     "pose unchanged, camera angle unchanged, scene unchanged, and no subject deformation."
+)
+# For a prompt written as free text (often an imperative, "sit down and wave"), when no structured form was given.
+FREE_TEXT_TEMPLATE = (
+    "Using the given image as the first and last frame, generate a video in which {robot} does this: {text}. "
+    "Keep camera pose unchanged, camera angle unchanged, scene unchanged, and no subject deformation."
 )
 
 
@@ -27,6 +38,8 @@ class ProposalError(ValueError):
 @dataclass(frozen=True)
 class BehaviourCall:
     """One behaviour with its modifiers."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
 
     name: str
     tempo: str = ""  # "", "slowly", "quickly"
@@ -75,7 +88,7 @@ class BehaviourCall:
 
 @dataclass(frozen=True)
 class Proposal:
-    behaviours: tuple[BehaviourCall, ...]
+    behaviours: tuple[BehaviourCall, ...]  # empty when the prompt was written without a program
     text: str = field(default="")
     generation_prompt: str = field(default="")
     description: str = field(default="")
@@ -83,6 +96,7 @@ class Proposal:
 
     @staticmethod
     def of(calls: list[BehaviourCall] | tuple[BehaviourCall, ...]) -> Proposal:
+        """The texts of a behaviour program (the grammar proposer's proposals)."""
         if not calls:
             raise ProposalError("a proposal needs at least one behaviour")
         action = ", then ".join(c.clause() for c in calls)
@@ -96,8 +110,33 @@ class Proposal:
             instruction=command[0].upper() + command[1:] + ".",
         )
 
+    @staticmethod
+    def written(
+        text: str,
+        generation_prompt: str | None = None,
+        description: str | None = None,
+        instruction: str | None = None,
+        behaviours: tuple[BehaviourCall, ...] = (),
+    ) -> Proposal:
+        """A prompt as someone wrote it, kept verbatim; a missing generation prompt wraps the text."""
+        text = text.strip()
+        if not text:
+            raise ProposalError("a prompt needs text")
+        return Proposal(
+            behaviours=tuple(behaviours),
+            text=text,
+            generation_prompt=generation_prompt or FREE_TEXT_TEMPLATE.format(robot=ROBOT_PHRASE, text=text.rstrip(".")),
+            description=description or "",
+            instruction=instruction or "",
+        )
+
     def key(self) -> tuple[BehaviourCall, ...]:
         return self.behaviours
+
+    def program(self) -> tuple[BehaviourCall, ...]:
+        """The behaviour program to choreograph: the one given, else parsed from the text (ProposalError if
+        the text names no vocabulary behaviour). Only the ``sim`` generator needs it."""
+        return self.behaviours or parse_prompt(self.text).behaviours
 
     def details(self) -> dict[str, Any]:
         """What the control plane stores with the prompt."""
@@ -110,10 +149,14 @@ class Proposal:
 
     @staticmethod
     def from_details(text: str, details: dict[str, Any]) -> Proposal:
-        """Rebuild from stored details, or parse `text` when no behaviour list was stored."""
-        if details.get("behaviours"):
-            return Proposal.of([BehaviourCall(**c) for c in details["behaviours"]])
-        return parse_prompt(text)
+        """The proposal as stored, every text unchanged (the inverse of ``details``)."""
+        try:
+            calls = tuple(BehaviourCall(**c) for c in details.get("behaviours") or ())
+        except TypeError as exc:
+            raise ProposalError(f"stored behaviours are malformed: {exc}") from None
+        return Proposal.written(
+            text, details.get("generation_prompt"), details.get("description"), details.get("instruction"), calls
+        )
 
 
 # --- free text → behaviour list ------------------------------------------------------------------

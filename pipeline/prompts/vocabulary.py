@@ -3,7 +3,7 @@
 Each behaviour has a third-person clause (for the generation prompt), an imperative (for the spoken
 command), a fine-grained description, the modifiers it takes and the words that name it in free text.
 ``{side}`` is a paw side (left/right), ``{direction}`` a turning or stepping direction.
-The choreographer (pipeline/generation/choreography.py) gives every name here its own motion.
+The choreographer (pipeline/generation/choreography/primitives.py) gives every name here its own motion.
 """
 
 from __future__ import annotations

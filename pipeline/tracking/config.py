@@ -10,6 +10,8 @@ from dataclasses import asdict, dataclass, field, replace
 
 from pydantic import ConfigDict
 
+from pipeline.devices import check_device
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -46,7 +48,7 @@ class RewardStds:
 class EnvConfig:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    num_envs: int = 4096
+    envs_per_motion: int = 4096  # parallel worlds per motion; motions packed together share one simulator
     sim_dt: float = 0.005
     decimation: int = 4  # 50 Hz policy
     # Constraint-solver caps, mjlab's for tracking; None keeps the robot model's own (MuJoCo's 100 iterations,
@@ -91,9 +93,9 @@ class EnvConfig:
     # the CPU). Costs a compile per process.
     compile: bool = False
 
-    def evaluation(self, num_envs: int) -> EnvConfig:
+    def evaluation(self, envs_per_motion: int) -> EnvConfig:
         """Full-length episodes from frame 0: no noise, pushes or randomisation."""
-        return replace(self, num_envs=num_envs, noise=False, randomise=False)
+        return replace(self, envs_per_motion=envs_per_motion, noise=False, randomise=False)
 
 
 @dataclass(frozen=True)
@@ -170,3 +172,22 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    """The tracking stage's settings for a batch: the environment, the training budget, where it runs and how
+    tries are packed. The defaults are the paper's GPU budget; ``services.presets`` has the CPU-sized ones."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    device: str = "auto"  # "auto": cuda where the worker has a GPU, else cpu (the try records which)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    pack: int = 4  # tries of one batch trained together in one simulator
+    pack_wait_s: float = 2.0  # how long a try waits for others to fill its pack
+
+    def __post_init__(self) -> None:
+        check_device(self.device)
+        if self.pack < 1 or self.pack_wait_s < 0:
+            raise ValueError("pack must be ≥ 1 and pack_wait_s ≥ 0")

@@ -36,18 +36,18 @@ OBSERVATION_LAYOUT = (
 
 class TrackingEnv:
     def __init__(self, robot: Robot, motions: list[Motion], config: EnvConfig, device: str = "cpu", seed: int = 0):
-        if config.num_envs % len(motions):
-            raise ValueError(f"{config.num_envs} envs do not split evenly over {len(motions)} motions")
+        if config.envs_per_motion < 1 or not motions:
+            raise ValueError("a tracking env needs at least one motion and one env per motion")
         if abs(config.sim_dt * config.decimation * POLICY_FPS - 1) > 1e-6:
             raise ValueError("sim_dt × decimation must be the 50 Hz policy step")
         self.robot, self.cfg = robot, config
         self.device = torch.device(device)
-        self.num_envs, self.num_actions = config.num_envs, len(robot.description.joints)
+        per = config.envs_per_motion
+        self.num_envs, self.num_actions = per * len(motions), len(robot.description.joints)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         solver = (config.solver_iterations, config.solver_ls_iterations)
-        self.sim = TrackingSim(robot, config.num_envs, config.sim_dt, config.decimation, device, solver)
+        self.sim = TrackingSim(robot, self.num_envs, config.sim_dt, config.decimation, device, solver)
         self.ref = ReferenceMotions.build(robot, motions, self.device)
-        per = config.num_envs // len(motions)
         self.envs_per_motion = per
         self.motion_of = torch.arange(len(motions), device=self.device).repeat_interleave(per)
         self.slices = [slice(m * per, (m + 1) * per) for m in range(len(motions))]

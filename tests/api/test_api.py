@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from services.models import Batch
 from tests.seed import seed_batch
 
 
@@ -53,42 +54,117 @@ def test_reads_can_require_keys(client, services, auth):
     assert client.get("/api/v1/motions", headers=auth).status_code == 200
 
 
+def _stages(**stages) -> dict:
+    return {"prompts": ["ok"], "settings": {"stages": stages}}
+
+
 @pytest.mark.parametrize(
     ("body", "fragment"),
     [
         ({"prompts": []}, "non-empty"),
         ({}, "non-empty"),
+        ({"prompts": ["   "]}, "must not be blank"),
         ({"prompts": ["x"] * 101}, "at most 100 prompts"),
         ({"prompts": ["x" * 201]}, "at most 200 characters"),
-        ({"prompts": ["ok"], "settings": {"gates": {"semantic_threshold": 0.8}}}, "semantic_threshold"),
-        ({"prompts": ["ok"], "settings": {"stages": {"dancing": {}}}}, "unknown stages"),
-        ({"prompts": ["ok"], "settings": {"stages": {"generating": {"generator": "sora"}}}}, "sim or wan22"),
-        ({"prompts": ["ok"], "settings": {"stages": {"generating": {"generator": "wan22"}}}}, "needs at least"),
         (
-            {
-                "prompts": ["ok"],
-                "settings": {
-                    "stages": {"generating": {"generator": "wan22", "wan": {"weights": "w", "num_frames": 80}}}
-                },
-            },
-            "4k + 1",
+            {"prompts": ["ok"], "settings": {"gates": {"semantic_threshold": 0.8}}},
+            '"settings.gates.semantic_threshold"',
         ),
-        (
-            {
-                "prompts": ["ok"],
-                "settings": {"stages": {"generating": {"generator": "wan22", "wan": {"weights": "w", "fp8": True}}}},
-            },
-            "unknown fields",
-        ),
+        (_stages(dancing={}), '"settings.stages.dancing"'),
+        (_stages(tracking={"iteratoins": 5}), '"settings.stages.tracking.iteratoins"'),
+        (_stages(tracking={"train": {"max_iteratons": 5}}), '"settings.stages.tracking.train.max_iteratons"'),
+        (_stages(tracking={"env": {"weights": {"body_poss": 1.0}}}), "settings.stages.tracking.env.weights.body_poss"),
+        (_stages(generating={"generator": "sora"}), "'sim' or 'wan22'"),
+        (_stages(generating={"generator": "wan22"}), "no Wan2.2 model named 'wan22' is configured"),
+        (_stages(generating={"generator": "wan22", "wan": {"num_frames": 80}}), "4k + 1"),
+        (_stages(generating={"generator": "wan22", "wan": {"fp8": True}}), '"settings.stages.generating.wan.fp8"'),
+        (_stages(generating={"wan": {"model": "wan22"}}), "for the wan22 generator"),
+        # Paths and URLs are not batch settings: models and endpoints are named from the server's registry.
+        (_stages(generating={"wan": {"weights": "/models/wan"}}), '"settings.stages.generating.wan.weights"'),
+        (_stages(extracting={"checkpoint": "/etc/passwd"}), '"settings.stages.extracting.checkpoint"'),
+        (_stages(extracting={"model": "/etc/passwd"}), "no keypoint model named '/etc/passwd'"),
+        (_stages(semantic_gate={"embedder": "openai/clip"}), "no CLIP model named 'openai/clip'"),
+        (_stages(screening={"vlm": {"base_url": "http://169.254.169.254/"}}), "settings.stages.screening.vlm"),
+        (_stages(screening={"vlm": {"endpoint": "judge"}}), "no chat endpoint named 'judge' is configured"),
+        ({"prompts": ["ok"], "settings": {"robot": "spot"}}, "no robot named 'spot'"),
+        ({"prompts": ["ok"], "preset": "turbo"}, '"preset"'),
+        ({"prompts": [{"text": "ok", "behaviours": [{"name": "moonwalk"}]}]}, "unknown behaviour 'moonwalk'"),
         ({"prompts": ["ok"], "colour": "red"}, "colour"),
         ({"prompts": ["ok"], "candidates_per_prompt": 0}, "candidates_per_prompt"),
         ({"propose": 5}, "no prompt proposer"),
     ],
 )
-def test_bad_batches_get_clear_4xx(client, auth, body, fragment):
+def test_bad_batches_get_clear_4xx_naming_the_path(client, auth, body, fragment):
     r = client.post("/api/v1/batches", json=body, headers=auth)
     assert r.status_code == 422, r.text
     assert fragment in r.text
+    assert client.get("/api/v1/batches").json()["items"] == []  # nothing was stored
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"stages": {"screening": {"vlm": {"endpoint": "judge", "api_key": "sk-live-123"}}}},
+        {"stages": {"generating": {"wan": {"hf_token": "hf_abc"}}}},
+        {"gates": {"Authorization": "Bearer xyz"}},
+        {"stages": {"tracking": {"env": {"db_password": "hunter2"}}}},
+    ],
+)
+def test_a_secret_in_batch_settings_is_refused_and_never_stored(client, auth, services, settings):
+    r = client.post("/api/v1/batches", json={"prompts": ["sit"], "settings": settings}, headers=auth)
+    assert r.status_code == 422 and "never carry secrets" in r.text
+    secret = next(v for v in _leaves(settings) if isinstance(v, str) and v not in ("judge",))
+    assert secret not in r.text  # the refusal does not echo it either
+    with services.db.session() as s:
+        assert s.query(Batch).count() == 0
+
+
+def _leaves(data):
+    if isinstance(data, dict):
+        for value in data.values():
+            yield from _leaves(value)
+    else:
+        yield data
+
+
+def test_every_read_of_a_batch_shows_its_resolved_settings(client, auth):
+    body = {"prompts": ["sit"], "settings": {"seed": 7, "stages": {"tracking": {"train": {"max_iterations": 50}}}}}
+    created = client.post("/api/v1/batches", json=body, headers=auth).json()
+    reads = [created, client.get(f"/api/v1/batches/{created['id']}").json(), client.get("/api/v1/batches").json()]
+    for batch in (reads[0], reads[1], reads[2]["items"][0]):
+        s = batch["settings"]
+        assert s["seed"] == 7 and s["robot"] == "go2"
+        assert s["stages"]["tracking"]["train"]["max_iterations"] == 50  # what was asked
+        assert s["stages"]["tracking"]["train"]["eval_interval"] == 100  # and every default beside it
+        assert s["stages"]["tracking"]["env"]["envs_per_motion"] == 4096 and s["stages"]["tracking"]["device"] == "auto"
+        assert s["stages"]["extracting"]["fit"]["iterations"] == 300
+        assert s["gates"]["semantic_min_similarity"] == 0.92  # the built-in embedder's calibrated threshold
+
+
+def test_a_preset_lies_under_the_batchs_own_settings(client, auth):
+    body = {
+        "prompts": ["sit"],
+        "preset": "quick",
+        "settings": {"stages": {"tracking": {"train": {"eval_interval": 1}}}},
+    }
+    s = client.post("/api/v1/batches", json=body, headers=auth).json()["settings"]["stages"]
+    assert s["generating"]["resolution_scale"] == 0.5 and s["tracking"]["train"]["max_iterations"] == 2
+    assert s["tracking"]["train"]["eval_interval"] == 1
+
+
+def test_prompts_reach_the_record_as_written(client, auth, services):
+    written = {
+        "text": "do a little moonwalk",
+        "generation_prompt": "Using the given image, generate a video of the robot moonwalking backwards.",
+        "description": "The robot glides backwards.",
+        "instruction": "Moonwalk!",
+    }
+    batch = client.post("/api/v1/batches", json={"prompts": [written]}, headers=auth).json()
+    motion = client.get("/api/v1/motions", params={"batch_id": batch["id"]}).json()["items"][0]
+    details = client.get(f"/api/v1/motions/{motion['id']}").json()["prompt_details"]
+    assert {k: details[k] for k in ("generation_prompt", "description", "instruction")} == {
+        k: written[k] for k in ("generation_prompt", "description", "instruction")
+    }
 
 
 def test_non_utf8_and_oversized_bodies_are_refused(client, auth):

@@ -72,7 +72,7 @@ def test_serve_dispatches_submitted_work_over_ray(tmp_path):
             "--port",
             str(port),
             "--pipeline",
-            "tests.services.stages:pipeline",
+            "tests.services.stages:stage_specs",
         ],
         cwd=REPO,
         env=env,

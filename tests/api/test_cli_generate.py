@@ -16,7 +16,8 @@ def test_prompts_propose_prints_prompts_and_json_lines():
     result = runner.invoke(app, ["prompts", "propose", "-n", "20", "--seed", "4"])
     assert result.exit_code == 0 and "20 prompts (seed 4)" in result.stdout
     lines = runner.invoke(app, ["prompts", "propose", "-n", "3", "--json"]).stdout.strip().splitlines()
-    assert [set(json.loads(line)) for line in lines] == [{"text", "instruction", "description"}] * 3
+    fields = {"text", "generation_prompt", "instruction", "description", "behaviours"}  # what `submit -f` takes
+    assert [set(json.loads(line)) for line in lines] == [fields] * 3
 
 
 def test_generate_writes_a_video_with_its_metadata_and_truth(tmp_path):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import ast
 import sys
 from importlib.metadata import packages_distributions
 from pathlib import Path
 
 from bench.device_requirements import closure, dist_name
+from tests.infra.imports import imports_of
 
 REPO = Path(__file__).resolve().parents[2]
 FIRST_PARTY = {"api", "services", "workers", "pipeline"}
@@ -18,15 +18,8 @@ def _imported_modules() -> dict[str, Path]:
     found: dict[str, Path] = {}
     for layer in FIRST_PARTY:
         for path in (REPO / layer).rglob("*.py"):
-            for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-                if isinstance(node, ast.Import):
-                    names = [alias.name for alias in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                    names = [node.module]
-                else:
-                    continue
-                for name in names:
-                    found.setdefault(name.split(".")[0], path.relative_to(REPO))
+            for module, _ in imports_of(path):
+                found.setdefault(module, path.relative_to(REPO))
     return found
 
 

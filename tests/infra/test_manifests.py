@@ -8,7 +8,8 @@ from pathlib import Path
 
 import yaml
 
-from workers.pipeline import default_pipeline
+from services.settings import Settings
+from workers.stage_specs import product_stages
 
 INFRA = Path(__file__).resolve().parents[2] / "infra"
 
@@ -20,7 +21,7 @@ def _offered(ray_start: str) -> set[str]:
 
 
 def _asked(stage_resources: str) -> set[str]:
-    specs = default_pipeline(json.loads(stage_resources))
+    specs = product_stages(Settings(stage_resources=json.loads(stage_resources)).stage_resources)
     return {name for spec in specs for name in spec.resources}
 
 

@@ -14,13 +14,8 @@ from services.models import Motion, StageRun
 from services.records import PromptIn
 from services.settings import Settings
 from tests.services import stages
-from workers.contract import StageSpec
 
-SPECS = [
-    StageSpec("generating", stages.make, num_cpus=0.5),
-    StageSpec("extracting", stages.check, num_cpus=0.5),
-    StageSpec("tracking", stages.Track, num_cpus=0.5, actors=2),
-]
+SPECS = stages.stage_specs(actors=2)
 
 
 def _settings(**overrides) -> Settings:
@@ -168,3 +163,47 @@ def test_sqlite_allows_one_dispatcher_at_a_time(db, ray_local, stores):
         _dispatcher(db, stores)
     first.stop()
     _dispatcher(db, stores).stop()  # free again once the first stopped
+
+
+def test_the_dispatcher_refuses_stages_whose_needs_no_earlier_stage_makes(db, stores):
+    from dataclasses import replace
+
+    from workers.contract import ContractError
+
+    needs_a_video = replace(SPECS[1], needs=frozenset({"video"}))
+    with pytest.raises(ContractError, match=r"stage extracting needs \['video'\], which no earlier stage makes"):
+        Dispatcher(db, [SPECS[0], needs_a_video, SPECS[2]], stores[0], _settings())
+    makes_nothing = replace(SPECS[0], makes=frozenset())
+    with pytest.raises(ContractError, match="the dataset needs"):
+        Dispatcher(db, [makes_nothing], stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
+
+
+def test_settings_a_stage_cannot_parse_fail_the_motion_at_once_with_the_reason(db, ray_local, stores):
+    batch_id = _submit(db, ["m1", "m2"], {"generating": {"sleep": "a while"}})
+    dispatcher = _dispatcher(db, stores)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=60)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
+        assert [m.state for m in motions] == ["failed", "failed"]
+        assert all("settings for generating do not parse" in m.reason for m in motions)
+        assert s.scalar(select(func.count()).select_from(StageRun).where(StageRun.batch_id == batch_id)) == 2
+
+
+def test_a_stage_gets_the_prompt_as_written_and_only_what_it_needs(db, ray_local, stores):
+    from workers.contract import StageSpec
+
+    written = {"generation_prompt": "A robot moonwalks.", "description": "It glides.", "instruction": "Moonwalk!"}
+    with db.session() as s:
+        batch, _ = records.create_batch(s, [PromptIn("moonwalk", written)], {})
+    specs = [SPECS[0], StageSpec("tracking", stages.echo, stages.Knobs, needs=stages.MOTION, num_cpus=0.5)]
+    dispatcher = Dispatcher(db, specs, stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
+    try:
+        assert dispatcher.run(batch.id, timeout_s=60)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        echoed = s.scalar(select(StageRun).where(StageRun.batch_id == batch.id, StageRun.stage == "tracking")).metrics
+    assert echoed == {**written, "text": "moonwalk", "inputs": ["motion"], "robot": "go2", "seed": 0}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 
 import pytest
 from sqlalchemy import create_engine, text
@@ -59,8 +60,6 @@ def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
     import ray
     from ray.cluster_utils import Cluster
 
-    from workers.contract import StageSpec
-
     if ray.is_initialized():
         ray.shutdown()  # the session's local instance makes way for the cluster
     cluster = Cluster(
@@ -71,7 +70,7 @@ def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
     cluster.wait_for_nodes()
     ray.init(address=cluster.address, runtime_env={"env_vars": {"PYTHONPATH": os.getcwd()}}, log_to_driver=False)
     try:
-        specs = [*SPECS[:2], StageSpec("tracking", SPECS[2].fn, num_cpus=0.1, resources={"tracking": 1}, actors=2)]
+        specs = [*SPECS[:2], replace(SPECS[2], num_cpus=0.1, resources={"tracking": 1}, actors=2)]
         batch_id = _submit(db, [f"motion {i}" for i in range(16)], {"tracking": {"sleep": 0.5}})
         settings = _settings(lease_s=3.0, heartbeat_s=0.5, reconcile_s=0.5, max_attempts=5)
         from services.acceptance import DatasetAcceptor
@@ -97,18 +96,19 @@ def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
 
 
 def test_a_corrupt_artifact_is_rejected_by_the_stage_that_reads_it(db, ray_local, stores):
-    from services.acceptance import DatasetAcceptor
+    from pipeline.gates.screening import ScreeningSettings
     from services.models import Motion
     from tests.services import stages
     from workers import stages as real
-    from workers.contract import StageSpec
+    from workers.contract import Artifact, StageSpec
 
+    clip = frozenset({Artifact.VIDEO, Artifact.VIDEO_META})
     specs = [
-        StageSpec("generating", stages.corrupt_video, num_cpus=0.5),
-        StageSpec("screening", real.screen, num_cpus=0.5),
+        StageSpec("generating", stages.corrupt_video, makes=clip, num_cpus=0.5),
+        StageSpec("screening", real.screen, ScreeningSettings, needs=clip, num_cpus=0.5),
     ]
     batch_id = _submit(db, ["sit", "bow", "nod"])
-    dispatcher = Dispatcher(db, specs, stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
+    dispatcher = Dispatcher(db, specs, stores[0], _settings())  # no stage makes a motion: nothing to accept
     try:
         assert dispatcher.run(batch_id, timeout_s=120)
     finally:

@@ -9,7 +9,8 @@ from collections import Counter
 
 import pytest
 
-from workers.contract import StageContext, StageResult, StageSpec
+from pipeline.prompts.proposal import Proposal
+from workers.contract import NoSettings, StageContext, StageResult, StageSpec
 
 
 class ReportsItsGPU:
@@ -23,7 +24,7 @@ class ReportsItsGPU:
 
 
 def _context(i: int) -> StageContext:
-    return StageContext(i, 1, "tracking", 1, "p", {}, {}, {}, "file:///tmp", f"m{i}/tracking/1")
+    return StageContext(i, 1, "tracking", 1, Proposal.written("p"), NoSettings(), {}, "file:///tmp", f"m{i}/tracking/1")
 
 
 @pytest.mark.parametrize(("num_gpus", "actors", "per_gpu"), [(1.0, 4, 1), (0.75, 4, 1), (0.5, 8, 2)])

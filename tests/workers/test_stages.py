@@ -7,9 +7,12 @@ import threading
 
 import numpy as np
 import pytest
+from pydantic import TypeAdapter, ValidationError
 
+from pipeline.extraction.fit_file import FitRecord, save_fit
 from workers import stages
-from workers.pipeline import default_pipeline
+from workers.deployment import Deployment, ModelFiles
+from workers.stage_specs import StageResources, product_stages
 from workers.tracking import Track
 
 
@@ -29,7 +32,7 @@ def test_a_corrupt_video_is_rejected_by_screening_and_extraction(context, store,
     inputs = {"video": video, "video_meta": meta_key}
     screened = stages.screen(context("screening", inputs=inputs))
     assert not screened.passed and "unreadable video" in screened.reason
-    extracted = stages.Extract()(context("extracting", inputs=inputs, fit_iterations=5, contact_iterations=2))
+    extracted = stages.Extract()(context("extracting", inputs=inputs, fit={"iterations": 5, "contact_iterations": 2}))
     assert not extracted.passed and "unreadable video" in extracted.reason
 
 
@@ -38,7 +41,7 @@ def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, g
     err = np.full(24, 6.0)
     path = store.path("m00000001/extracting/1/fit.npz")
     store.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
-    np.savez(path, frame_states=states, reprojection_px=err, fps=24.0)
+    save_fit(FitRecord(states, err, np.ones((24, 3)), np.zeros((24, 3, 2)), np.zeros((24, 4), bool), 24.0), path)
     inputs = {"fit": "m00000001/extracting/1/fit.npz"}
     assert stages.geometric(context("geometric_gate", inputs=inputs)).passed
     strict = stages.geometric(context("geometric_gate", inputs=inputs, gates={"reprojection_mean_max_px": 5.0}))
@@ -46,30 +49,50 @@ def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, g
     assert strict.metrics["reprojection_mean_px"] == 6.0
 
 
-def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
-    track = Track()
-    settings = {"envs": 2, "iterations": 1, "eval_interval": 1, "pack": 2, "pack_wait_s": 30.0, "device": "cpu"}
-    contexts = [context("tracking", i, {"motion": motion_key(i)}, **settings) for i in (1, 2)]
+TINY_TRACKING = {"env": {"envs_per_motion": 2}, "train": {"max_iterations": 1, "eval_interval": 1}, "device": "cpu"}
+
+
+def _track_concurrently(track: Track, contexts) -> dict[int, object]:
     results: dict[int, object] = {}
     threads = [threading.Thread(target=lambda c=c: results.__setitem__(c.motion_id, track(c))) for c in contexts]
     for t in threads:
         t.start()
     for t in threads:
         t.join(timeout=300)
+    return results
+
+
+def test_tries_of_batches_with_different_seeds_are_never_packed_together(context, motion_key):
+    track = Track()
+    contexts = [
+        context("tracking", i, {"motion": motion_key(i)}, seed=i, pack=2, pack_wait_s=5.0, **TINY_TRACKING)
+        for i in (1, 2)
+    ]
+    results = _track_concurrently(track, contexts)
+    assert track.batches == 2 and all(r.metrics["packed"] == 1 for r in results.values())
+
+
+def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
+    track = Track()
+    contexts = [
+        context("tracking", i, {"motion": motion_key(i)}, pack=2, pack_wait_s=30.0, **TINY_TRACKING) for i in (1, 2)
+    ]
+    results = _track_concurrently(track, contexts)
     assert track.batches == 1 and set(results) == {1, 2}
     for motion_id, result in results.items():
         assert result.passed and result.metrics["packed"] == 2 and result.metrics["success"] == 1.0
         assert result.outputs["policy_onnx"] == f"m{motion_id:08d}/tracking/1/policy.onnx"
 
 
-def test_stage_resources_are_settings():
-    specs = {s.stage: s for s in default_pipeline({"tracking": {"num_gpus": 1, "max_concurrency": 8}})}
+def test_stage_resources_are_typed_deployment_settings():
+    specs = {s.stage: s for s in product_stages({"tracking": StageResources(num_gpus=1, max_concurrency=8)})}
     assert specs["tracking"].num_gpus == 1 and specs["tracking"].max_concurrency == 8
-    assert [s.stage for s in default_pipeline()] == list(specs)
+    assert specs["tracking"].num_cpus == 0.25  # unset: the spec's own
+    assert [s.stage for s in product_stages()] == list(specs)
     with pytest.raises(ValueError, match="unknown stages"):
-        default_pipeline({"rendering": {"num_cpus": 1}})
-    with pytest.raises(ValueError, match="unknown resource fields"):
-        default_pipeline({"tracking": {"gpus": 1}})
+        product_stages({"rendering": StageResources(num_cpus=1)})
+    with pytest.raises(ValidationError, match="gpus"):
+        TypeAdapter(StageResources).validate_python({"gpus": 1})
 
 
 def test_a_batch_can_tune_the_screening_checks(context, store, go2, tmp_path):
@@ -84,20 +107,56 @@ def test_a_batch_can_tune_the_screening_checks(context, store, go2, tmp_path):
     }
     strict = stages.screen(context("screening", inputs=inputs))
     assert not strict.passed and "no motion" in strict.reason
-    lenient = stages.screen(context("screening", inputs=inputs, min_motion_share=0.0))
+    lenient = stages.screen(context("screening", inputs=inputs, checks={"min_motion_share": 0.0}))
     assert lenient.passed, lenient.reason
 
 
 def test_the_generation_stage_runs_wan22_when_the_batch_says_so(context, store, tiny_wan22, tmp_path):
     from pipeline.generation.video_io import VideoMeta, read_clip
 
-    wan = {"weights": str(tiny_wan22), "width": 32, "height": 16, "num_frames": 9, "steps": 2,
+    wan = {"model": "tiny", "width": 32, "height": 16, "num_frames": 9, "fps": 16.0, "steps": 2,
            "max_sequence_length": 16, "dtype": "float32", "device": "cpu"}  # fmt: skip
+    deployment = Deployment(models=ModelFiles(wan22={"tiny": str(tiny_wan22)}))
     generate = stages.Generate()
-    result = generate(context("generating", generator="wan22", wan=wan))
+    prompt = "moonwalk across a neon-lit stage"  # open vocabulary: nothing the sim generator could play
+    result = generate(context("generating", deployment=deployment, prompt=prompt, generator="wan22", wan=wan))
     assert result.passed and set(result.outputs) == {"video", "video_meta", "reference"}  # no truth from a video model
     meta = VideoMeta.read(store.get_file(result.outputs["video_meta"], str(tmp_path / "video.json")))
     video = store.get_file(result.outputs["video"], str(tmp_path / "video.mp4"))
     assert meta.generator == "wan22" and read_clip(video, meta).shape == (9, 16, 32, 3)
-    generate(context("generating", 2, generator="wan22", wan=wan))
+    assert "moonwalk across a neon-lit stage" in meta.prompt["generation_prompt"]  # the prompt as written
+    generate(context("generating", 2, deployment=deployment, generator="wan22", wan=wan))
     assert len(generate.generators) == 1  # one model per actor, loaded once
+
+
+def test_the_vlm_judge_is_a_server_endpoint_named_by_the_batch_and_its_errors_echo_nothing(
+    context, store, go2, tmp_path
+):
+    from pipeline.generation.backend import film
+    from pipeline.generation.choreography import Choreographer
+    from pipeline.prompts.proposal import parse_prompt
+    from tests.chat_server import ChatServer
+    from workers.deployment import Endpoint
+
+    motion = Choreographer(go2)(parse_prompt("bow"), seed=0).motion
+    made = film(go2, motion, go2.canonical_camera, tmp_path / "clip")
+    inputs = {
+        "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
+        "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),
+    }
+    scores = {"identity_consistency": 9, "naturalness": 8, "prompt_alignment": 7, "comment": "fine"}
+    refusal = '{"error": "LEAKED-BODY 10.0.0.7 internal"}'
+    server = ChatServer([(403, refusal, 0)], default=scores)
+    try:
+        deployment = Deployment(endpoints={"judge": Endpoint(server.url, "vlm", api_key="sk-test")})
+        ctx = context("screening", inputs=inputs, deployment=deployment, vlm={"endpoint": "judge"})
+        with pytest.raises(Exception) as refused:
+            stages.screen(ctx)
+        assert "HTTP 403" in str(refused.value) and "LEAKED" not in str(refused.value)
+        assert server.url not in str(refused.value)
+        judged = stages.screen(ctx)
+    finally:
+        server.close()
+    assert judged.passed and judged.metrics["vlm_prompt_alignment"] == 7
+    assert server.requests[-1]["auth"] == "Bearer sk-test"  # the key comes from the deployment, not the batch
+    assert "sk-test" not in repr(deployment)

@@ -96,3 +96,10 @@ def test_a_prompt_with_nothing_to_play_is_a_clear_error(choreographer):
     empty = Proposal(behaviours=(), text="moonwalk")
     with pytest.raises(ChoreographyError, match="no known behaviour"):
         choreographer(empty)
+
+
+def test_every_vocabulary_behaviour_has_its_primitive():
+    from pipeline.generation.choreography.primitives import PRIMITIVES
+    from pipeline.prompts.vocabulary import VOCABULARY
+
+    assert sorted(PRIMITIVES) == sorted(b.name for b in VOCABULARY)

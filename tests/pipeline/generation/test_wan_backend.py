@@ -9,11 +9,11 @@ from pipeline.generation.video_io import VideoMeta, read_clip, read_video
 from pipeline.generation.wan import WanGenerator, WanSettings
 from pipeline.prompts.proposal import parse_prompt
 
-TINY = dict(width=32, height=16, num_frames=9, steps=2, max_sequence_length=16, dtype="float32", device="cpu")
+TINY = dict(width=32, height=16, num_frames=9, fps=16.0, steps=2, max_sequence_length=16, dtype="float32", device="cpu")
 
 
 def _film(go2, weights, out, lora=None, seed=3, **kw):
-    generator = WanGenerator(go2, WanSettings(weights=str(weights), lora=lora, **{**TINY, **kw}))
+    generator = WanGenerator(go2, WanSettings(**{**TINY, **kw}), weights, lora)
     return generator.generate(parse_prompt("sit down"), None, go2.canonical_camera, seed, out)
 
 
@@ -51,6 +51,11 @@ def test_missing_weights_and_bad_sizes_are_refused(go2, tmp_path):
     with pytest.raises(FileNotFoundError, match="nothing is downloaded"):
         _film(go2, tmp_path / "nowhere", tmp_path / "out")
     with pytest.raises(ValueError, match="4k \\+ 1"):
-        WanSettings(weights="w", num_frames=80)
+        WanSettings(num_frames=80)
     with pytest.raises(ValueError, match="multiples of 16"):
-        WanSettings(weights="w", width=830)
+        WanSettings(width=830)
+
+
+def test_the_defaults_are_the_papers_clip():
+    s = WanSettings()
+    assert (s.width, s.height, s.fps) == (832, 480, 24.0) and s.num_frames / s.fps >= 10.0

@@ -10,7 +10,7 @@ import torch
 
 from pipeline.identity.encoders import Dinov2Encoder
 from pipeline.identity.finetune import FinetuneConfig, Finetuner, load_bank
-from pipeline.identity.finetune_data import FinetuneDataError, frame_indices, read_finetune_set
+from pipeline.identity.finetune_data import FinetuneDataError, fitting_clips, frame_indices, read_finetune_set
 from pipeline.identity.wan_lora import StepSettings
 
 TINY = dict(learning_rate=5e-3, rank=4, num_frames=9, height=16, width=16, calibration_batches=2,
@@ -68,3 +68,11 @@ def test_a_broken_finetune_set_is_refused_with_what_is_wrong(tmp_path, tiny_fine
 def test_clips_are_resampled_from_frame_0_and_hold_their_last_frame():
     assert frame_indices(24.0, 100, 5, 16.0).tolist() == [0, 2, 3, 4, 6]  # 24 → 16 fps
     assert frame_indices(16.0, 3, 5, 16.0).tolist() == [0, 1, 2, 2, 2]
+
+
+def test_a_clip_longer_than_the_window_is_left_out_never_cut(tiny_wan22, tiny_dinov2, tiny_finetune_set, tmp_path):
+    clips = read_finetune_set(tiny_finetune_set)  # 8 frames at 24 fps
+    assert fitting_clips(clips, num_frames=9, fps=24.0) == (clips, [])
+    assert fitting_clips(clips, num_frames=5, fps=24.0) == ([], clips)
+    with pytest.raises(FinetuneDataError, match=r"no clip fits the training window \(5 frames at 24 fps\)"):
+        _run(tiny_wan22, tiny_dinov2, tiny_finetune_set, tmp_path / "lora", steps=1, num_frames=5)

@@ -72,7 +72,7 @@ def test_the_three_texts_follow_the_papers_forms():
     )
     assert p.instruction == "Sit down, then wave your left front paw twice."
     assert p.description.startswith("The robot lowers its hindquarters") and "left front paw" in p.description
-    assert Proposal.from_details("ignored", p.details()) == p
+    assert Proposal.from_details(p.text, p.details()) == p  # the stored round trip is lossless
 
 
 def test_free_text_prompts_parse_into_behaviours():

@@ -37,7 +37,7 @@ def _falling(standing: Motion) -> Motion:
 @pytest.mark.parametrize("compiled", [False, True], ids=["graph", "graph+compile"])
 def test_the_captured_step_matches_the_op_by_op_step(go2, standing, compiled):
     motions = [standing, _falling(standing)]
-    config = EnvConfig(num_envs=64).evaluation(64)
+    config = EnvConfig(envs_per_motion=64).evaluation(64)
     captured = TrackingEnv(go2, motions, replace(config, cuda_graph=True, compile=compiled), "cuda")
     eager = TrackingEnv(go2, motions, replace(config, cuda_graph=False), "cuda")
     g = torch.Generator(device="cuda").manual_seed(0)
@@ -55,7 +55,7 @@ def test_the_captured_step_matches_the_op_by_op_step(go2, standing, compiled):
 @pytest.mark.gpu
 @cuda
 def test_a_captured_training_env_randomises_and_returns_fresh_tensors(go2, standing):
-    env = TrackingEnv(go2, [_falling(standing)], EnvConfig(num_envs=32, cuda_graph=True), "cuda", seed=2)
+    env = TrackingEnv(go2, [_falling(standing)], EnvConfig(envs_per_motion=32, cuda_graph=True), "cuda", seed=2)
     previous = None
     for _ in range(30):
         obs, _, _, _ = env.step(torch.zeros(32, 12, device="cuda"))
@@ -72,7 +72,7 @@ def test_a_captured_training_env_randomises_and_returns_fresh_tensors(go2, stand
 @cuda
 def test_training_captures_its_rollout_and_evaluation_steps(go2, standing):
     # The trainer steps under torch.inference_mode: the graph is captured there, and replayed after evaluations.
-    config = EnvConfig(num_envs=64, cuda_graph=True)
+    config = EnvConfig(envs_per_motion=64, cuda_graph=True)
     trainer = TrackingTrainer(go2, [standing, _falling(standing)], config,
                               TrainConfig(max_iterations=4, eval_interval=2, eval_envs=8), device="cuda")  # fmt: skip
     results = trainer.train()

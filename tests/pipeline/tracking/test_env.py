@@ -17,14 +17,14 @@ def _zero_policy(obs):
 
 
 def test_a_standing_reference_is_tracked_by_zero_actions(go2, standing):
-    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).evaluation(2))
     (result,) = evaluate(env, [_zero_policy])
     assert result.success and result.steps == standing.num_frames - 1
     assert result.mpjpe_deg < 5.0 and result.mrpe_cm < 5.0 and result.mroe_deg < 3.0, result
 
 
 def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, standing):
-    config = EnvConfig(num_envs=2, solver_iterations=10, solver_ls_iterations=20).evaluation(2)
+    config = EnvConfig(envs_per_motion=2, solver_iterations=10, solver_ls_iterations=20).evaluation(2)
     env = TrackingEnv(go2, [standing], config)
     assert (env.sim.mj_model.opt.iterations, env.sim.mj_model.opt.ls_iterations) == (10, 20)
     assert (env.sim.model.opt.iterations, env.sim.model.opt.ls_iterations) == (10, 20)
@@ -35,13 +35,13 @@ def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, s
 
 
 def test_only_the_chosen_solver_cap_is_silenced(go2, standing):
-    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2, solver_iterations=10, solver_ls_iterations=None))
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2, solver_iterations=10, solver_ls_iterations=None))
     warned, kinds = env.sim.model.opt.warn_overflow, env.sim.mjw.OverflowType
     assert not warned & kinds.ITERATIONS and warned & kinds.LS_ITERATIONS  # the model's own line-search limit
 
 
 def test_observations_follow_the_recorded_layout(go2, standing):
-    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).evaluation(2))
     obs = env.get_observations()
     sizes = env.observation_sizes()
     assert obs["policy"].shape == (2, sum(sizes.values()))
@@ -64,7 +64,7 @@ def test_several_motions_share_one_simulator(go2, standing):
     crouch[:, [8, 11, 14, 17]] += 0.3
     crouch[:, [9, 12, 15, 18]] -= 0.5
     motions = [standing, Motion(crouch, 50.0, name="crouch")]
-    env = TrackingEnv(go2, motions, EnvConfig(num_envs=6).evaluation(6))
+    env = TrackingEnv(go2, motions, EnvConfig(envs_per_motion=3).evaluation(3))
     assert env.motion_of.tolist() == [0, 0, 0, 1, 1, 1] and env.slices == [slice(0, 3), slice(3, 6)]
     joints = env.sim.joint_pos()
     assert torch.allclose(joints[:3], torch.tensor(standing.states[0, 7:], dtype=torch.float32), atol=1e-5)
@@ -74,7 +74,7 @@ def test_several_motions_share_one_simulator(go2, standing):
 def test_a_reference_the_robot_cannot_follow_terminates(go2, standing):
     flying = standing.states.copy()
     flying[20:, 2] += np.linspace(0, 1.0, len(flying) - 20)  # the reference rises a metre into the air
-    env = TrackingEnv(go2, [Motion(flying, 50.0, name="fly")], EnvConfig(num_envs=1).evaluation(1))
+    env = TrackingEnv(go2, [Motion(flying, 50.0, name="fly")], EnvConfig(envs_per_motion=1).evaluation(1))
     (result,) = evaluate(env, [_zero_policy])
     assert not result.success and 20 < result.steps < len(flying) - 1
 
@@ -82,7 +82,7 @@ def test_a_reference_the_robot_cannot_follow_terminates(go2, standing):
 def test_only_the_envs_that_end_are_reset(go2, standing):
     high = standing.states.copy()
     high[1:, 2] += 1.0  # from frame 1 on, a metre up: its env terminates on the first step
-    env = TrackingEnv(go2, [Motion(high, 50.0, name="high"), standing], EnvConfig(num_envs=2).evaluation(2))
+    env = TrackingEnv(go2, [Motion(high, 50.0, name="high"), standing], EnvConfig(envs_per_motion=1).evaluation(1))
     env.frame[1] = 10  # the standing env is mid-episode
     env.sim.qpos[1, 0] += 0.01
     x_before = float(env.sim.qpos[1, 0])
@@ -94,7 +94,7 @@ def test_only_the_envs_that_end_are_reset(go2, standing):
 
 
 def test_training_resets_are_randomised_and_start_anywhere(go2, standing):
-    env = TrackingEnv(go2, [standing], EnvConfig(num_envs=8), seed=3)
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=8), seed=3)
     assert len(set(env.frame.tolist())) > 1
     spread = env.sim.qpos[:, :2].std(0)
     assert (spread > 1e-3).all()
@@ -105,7 +105,7 @@ def test_training_resets_are_randomised_and_start_anywhere(go2, standing):
 def test_pushes_kick_only_the_envs_that_are_due_and_rearm_their_timers(go2, standing):
     from dataclasses import replace
 
-    env = TrackingEnv(go2, [standing], replace(EnvConfig(num_envs=4), push_interval_s=(1.0, 2.0)), seed=1)
+    env = TrackingEnv(go2, [standing], replace(EnvConfig(envs_per_motion=4), push_interval_s=(1.0, 2.0)), seed=1)
     env.push_timer[:] = torch.tensor([0.01, 5.0, 0.01, 5.0])  # envs 0 and 2 are due this step
     before = env.sim.qvel[:, :2].clone()
     env._push()
@@ -114,7 +114,7 @@ def test_pushes_kick_only_the_envs_that_are_due_and_rearm_their_timers(go2, stan
     assert (kicked <= 0.5 * 2**0.5 + 1e-6).all()  # within push_velocity per axis
     assert ((env.push_timer[[0, 2]] >= 1.0) & (env.push_timer[[0, 2]] <= 2.0)).all()
     assert torch.allclose(env.push_timer[[1, 3]], torch.tensor([5.0 - env.dt] * 2))
-    calm = TrackingEnv(go2, [standing], EnvConfig(num_envs=2).evaluation(2))
+    calm = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).evaluation(2))
     calm.push_timer[:] = 0.0
     before = calm.sim.qvel.clone()
     calm._push()
@@ -151,7 +151,7 @@ def test_a_step_works_in_place_so_that_one_cuda_graph_can_replay_it(go2, standin
     # (``self.x = ...`` instead of ``self.x.copy_(...)``) would leave the graph on a stale copy.
     high = standing.states.copy()
     high[5:, 2] += 1.0  # every env terminates and resets within a few steps
-    env = TrackingEnv(go2, [Motion(high, 50.0, name="high")], EnvConfig(num_envs=4), seed=1)
+    env = TrackingEnv(go2, [Motion(high, 50.0, name="high")], EnvConfig(envs_per_motion=4), seed=1)
     before = _held_tensors(env)
     resets = 0
     for _ in range(12):
@@ -167,7 +167,9 @@ def test_a_compiled_step_matches_the_op_by_op_step(go2, standing):
     high = standing.states.copy()
     high[8:, 2] += 1.0  # terminations and resets within the compared steps
     motion = Motion(high, 50.0, name="high")
-    fused, eager = (TrackingEnv(go2, [motion], EnvConfig(num_envs=4, compile=on), seed=3) for on in (True, False))
+    fused, eager = (
+        TrackingEnv(go2, [motion], EnvConfig(envs_per_motion=4, compile=on), seed=3) for on in (True, False)
+    )
     assert fused._judge is not fused._judge_eager and eager._judge == eager._judge_eager
     g = torch.Generator().manual_seed(0)
     resets = 0

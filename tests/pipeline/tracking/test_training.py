@@ -25,7 +25,7 @@ def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
     """With the paper's terminations the Go2 never falls, so on a CPU budget the reward barely tells good
     from bad tracking (bench/README.md). Strict terminations (4 cm of anchor or foot height, 0.05 of
     gravity) make survival the signal, and 15 iterations of 32 envs already track better."""
-    strict = EnvConfig(num_envs=32, anchor_height_limit=0.04, gravity_limit=0.05, end_effector_height_limit=0.04)
+    strict = EnvConfig(envs_per_motion=32, anchor_height_limit=0.04, gravity_limit=0.05, end_effector_height_limit=0.04)
     trainer = TrackingTrainer(go2, [sit], strict, TrainConfig(max_iterations=15, eval_interval=1000))
     (before,) = evaluate(trainer.eval_env, trainer.policies())
     (result,) = trainer.train()
@@ -37,7 +37,11 @@ def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
 
 def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_path):
     trainer = TrackingTrainer(
-        go2, [standing, sit], EnvConfig(num_envs=8), TrainConfig(max_iterations=2, eval_interval=1), log_dir=tmp_path
+        go2,
+        [standing, sit],
+        EnvConfig(envs_per_motion=8),
+        TrainConfig(max_iterations=2, eval_interval=1),
+        log_dir=tmp_path,
     )
     results = trainer.train()
     assert [r.name for r in results] == [standing.name, sit.name]
@@ -64,6 +68,19 @@ def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_
 
 
 def test_evaluation_refuses_a_training_env(go2, standing):
-    trainer = TrackingTrainer(go2, [standing], EnvConfig(num_envs=2), TrainConfig(max_iterations=1))
+    trainer = TrackingTrainer(go2, [standing], EnvConfig(envs_per_motion=2), TrainConfig(max_iterations=1))
     with pytest.raises(ValueError, match="evaluation"):
         evaluate(trainer.env, trainer.policies())
+
+
+def test_training_stops_on_nan_from_the_env_as_rsl_rl_does(go2, standing):
+    trainer = TrackingTrainer(go2, [standing], EnvConfig(envs_per_motion=2), TrainConfig(max_iterations=3))
+    step = trainer.env.step
+
+    def poisoned(actions):
+        obs, rewards, dones, extras = step(actions)
+        return obs, rewards * float("nan"), dones, extras
+
+    trainer.env.step = poisoned
+    with pytest.raises(ValueError, match="NaN"):
+        trainer.train()

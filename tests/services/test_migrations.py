@@ -1,0 +1,53 @@
+"""Migrations: a record made before secrets were refused loses them on upgrade (SQLite and PostgreSQL)."""
+
+from __future__ import annotations
+
+import json
+import uuid
+
+import pytest
+from sqlalchemy import create_engine, text
+
+from services.db import migrate
+from tests.conftest import PG_ADMIN_URL
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def empty_url(request, tmp_path):
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'old.db'}"
+        return
+    name = f"unimo_migrate_{uuid.uuid4().hex[:8]}"
+    admin = create_engine(PG_ADMIN_URL, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    yield PG_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+def test_upgrading_scrubs_secrets_from_stored_batch_settings(empty_url):
+    migrate(empty_url, "0002")
+    leaky = {
+        "seed": 3,
+        "stages": {"screening": {"vlm": {"base_url": "http://vlm", "model": "m", "api_key": "sk-live-123"}}},
+        "gates": {"secret_sauce": 1},
+    }
+    engine = create_engine(empty_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO batches (name, created_at, settings, candidates_per_prompt) VALUES ('old', :t, :s, 1)"),
+            {"t": "2026-01-01 00:00:00+00:00", "s": json.dumps(leaky)},
+        )
+    migrate(empty_url)
+    with engine.connect() as conn:
+        stored = conn.execute(text("SELECT settings FROM batches")).scalar_one()
+    engine.dispose()
+    stored = json.loads(stored) if isinstance(stored, str) else stored
+    assert "sk-live-123" not in json.dumps(stored)
+    assert stored == {
+        "seed": 3,
+        "stages": {"screening": {"vlm": {"base_url": "http://vlm", "model": "m"}}},
+        "gates": {},
+    }

@@ -1,0 +1,75 @@
+"""The product's stage specs: every lifecycle stage with its worker, its settings type, what it needs and
+makes, and the resources each try asks for.
+
+Resource requests are settings (``UNIMO_STAGE_RESOURCES``, e.g. ``{"tracking": {"num_gpus": 1}}``):
+on a laptop everything is CPU; on a cluster generation and tracking go to GPU workers (custom
+resources such as ``{"gpu_tracking": 1}`` pin them to their worker group).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from pydantic import ConfigDict
+
+from pipeline.extraction.extract import ExtractionSettings
+from pipeline.gates.geometric import Plausibility
+from pipeline.gates.screening import ScreeningSettings
+from pipeline.gates.semantic import SemanticSettings
+from pipeline.generation.settings import GenerationSettings
+from pipeline.tracking.config import TrackingSettings
+from workers import stages, tracking
+from workers.contract import Artifact as A
+from workers.contract import StageSpec
+
+# Small CPU shares by default: actors hold theirs for life, and on a 2-core laptop six stages must fit.
+PRODUCT_STAGES: tuple[StageSpec, ...] = (
+    StageSpec(
+        "generating", stages.Generate, GenerationSettings,
+        makes=frozenset({A.VIDEO, A.VIDEO_META, A.REFERENCE, A.TRUTH}), num_cpus=0.25,
+    ),
+    StageSpec("screening", stages.screen, ScreeningSettings, needs=frozenset({A.VIDEO, A.VIDEO_META}), num_cpus=0.25),
+    StageSpec(
+        "extracting", stages.Extract, ExtractionSettings,
+        needs=frozenset({A.VIDEO, A.VIDEO_META}), makes=frozenset({A.MOTION, A.FIT}), num_cpus=0.25,
+    ),
+    StageSpec(
+        "semantic_gate", stages.SemanticGate, SemanticSettings,
+        needs=frozenset({A.VIDEO, A.VIDEO_META, A.FIT}), num_cpus=0.25,
+    ),
+    StageSpec("geometric_gate", stages.geometric, Plausibility, needs=frozenset({A.FIT}), num_cpus=0.1),
+    StageSpec(
+        "tracking", tracking.Track, TrackingSettings, needs=frozenset({A.MOTION}),
+        makes=frozenset({A.POLICY_ONNX, A.POLICY_JSON, A.POLICY_CHECKPOINT}), num_cpus=0.25, max_concurrency=4,
+    ),
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class StageResources:
+    """What a deployment asks Ray for per try of one stage; unset fields keep the spec's own."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    num_cpus: float | None = None
+    num_gpus: float | None = None
+    resources: dict[str, float] | None = None  # custom resources pin a stage to a worker group
+    actors: int | None = None
+    max_concurrency: int | None = None
+
+    def overrides(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+
+
+def product_stages(resources: Mapping[str, StageResources] | None = None) -> list[StageSpec]:
+    """The product's stages with the deployment's resource requests."""
+    resources = resources or {}
+    unknown = set(resources) - {s.stage for s in PRODUCT_STAGES}
+    if unknown:
+        raise ValueError(f"resources for unknown stages {sorted(unknown)}")
+    return [
+        replace(spec, **resources[spec.stage].overrides()) if spec.stage in resources else spec
+        for spec in PRODUCT_STAGES
+    ]
