@@ -28,6 +28,15 @@ def get_session(services: ServicesDep) -> Iterator[Session]:
 SessionDep = Annotated[Session, Depends(get_session)]
 
 
+def get_write_session(services: ServicesDep) -> Iterator[Session]:
+    with services.db.session(write=True) as session:
+        yield session
+
+
+# Writes verify the key and write in one transaction that holds the write lock from its start (SQLite).
+WriteSessionDep = Annotated[Session, Depends(get_write_session)]
+
+
 def _token(authorization: str | None, x_api_key: str | None) -> str | None:
     if x_api_key:
         return x_api_key.strip()
@@ -48,7 +57,7 @@ def _check(session: Session, token: str | None) -> ApiKey:
 
 
 def require_key(
-    session: SessionDep,
+    session: WriteSessionDep,
     authorization: Annotated[str | None, Header()] = None,
     x_api_key: Annotated[str | None, Header()] = None,
 ) -> ApiKey:

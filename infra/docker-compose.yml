@@ -1,7 +1,9 @@
 # The service on one host: PostgreSQL, a Ray head, CPU and GPU workers, and the control plane (API,
 # dashboard, dispatcher). Every container shares /data (artifacts, dataset, warp kernel cache).
+#   export UNIMO_RAY_TOKEN=$(openssl rand -hex 32)   # Ray's ports take only callers with this token
 #   docker compose -f infra/docker-compose.yml up --build
 #   open http://localhost:8000/ ; unimo submit --server http://localhost:8000 --propose 100
+# Only the API is published, on this host's loopback; the Ray ports stay on the compose network.
 x-unimo: &unimo
   build: {context: .., dockerfile: infra/docker/Dockerfile}
   image: unimo:latest
@@ -11,6 +13,8 @@ x-unimo: &unimo
     UNIMO_ARTIFACTS_URL: /data/artifacts
     UNIMO_DATASET_DIR: /data/dataset
     UNIMO_RAY_ADDRESS: ray-head:6379
+    RAY_AUTH_MODE: token
+    RAY_AUTH_TOKEN: ${UNIMO_RAY_TOKEN:?set UNIMO_RAY_TOKEN to a random secret}
     # GPU stages go to the workers that advertise their custom resources.
     UNIMO_STAGE_RESOURCES: >-
       {"generating": {"num_cpus": 1, "resources": {"gpu_generation": 1}},
@@ -25,8 +29,7 @@ services:
 
   ray-head:
     <<: *unimo
-    command: ray start --head --port=6379 --dashboard-host=0.0.0.0 --num-cpus=0 --block
-    ports: ["8265:8265"]
+    command: ray start --head --port=6379 --num-cpus=0 --block
 
   ray-cpu:
     <<: *unimo
@@ -48,7 +51,7 @@ services:
   api:
     <<: *unimo
     command: sh -c "unimo serve --host 0.0.0.0 --port 8000"
-    ports: ["8000:8000"]
+    ports: ["127.0.0.1:8000:8000"]
     depends_on:
       postgres: {condition: service_healthy}
       ray-head: {condition: service_started}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from typing import Any
 
 from pipeline.motion.formats.native import read_native
@@ -23,8 +24,15 @@ class DatasetAcceptor:
         self.artifacts, self.dataset = artifacts, dataset
 
     def __call__(
-        self, motion: Motion, batch: Batch, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, Any]
+        self,
+        motion: Motion,
+        batch: Batch,
+        prompt: Prompt,
+        outputs: dict[str, str],
+        metrics: dict[str, Any],
+        run_id: int,
     ) -> None:
+        """Write the entry of ``motion``, accepted by the try ``run_id`` (of its last stage)."""
         trajectory = read_native(io.BytesIO(self.artifacts.get_bytes(outputs[Artifact.MOTION])))
         trajectory = resample(trajectory, self.dataset.fps)
         details = prompt.details or {}
@@ -39,6 +47,7 @@ class DatasetAcceptor:
             candidate=motion.candidate,
         )
         row = {
+            "run_id": run_id,
             "robot": robot,
             "batch_id": motion.batch_id,
             "prompt_id": motion.prompt_id,
@@ -55,6 +64,16 @@ class DatasetAcceptor:
 
     def undo(self, motion_id: int) -> None:
         self.dataset.remove(motion_id)
+
+    def reconcile(self, accepted: Mapping[int, int]) -> tuple[list[int], list[int]]:
+        """Bring the dataset in line with the record (``accepted``: motion id → the run that accepted it):
+        entries of motions that are not accepted are removed; returns (removed, stale), stale being accepted
+        motions whose entry is missing or was written by another try (a crash before its acceptance
+        committed) — the caller writes those again."""
+        removed = self.dataset.prune(accepted)
+        written = self.dataset.run_ids()
+        stale = sorted(m for m, run in accepted.items() if written.get(m) != run)
+        return removed, stale
 
     def flush(self) -> None:
         self.dataset.refresh_index()

@@ -9,7 +9,7 @@ from sqlalchemy.orm import Session
 
 from pipeline.prompts.proposal import Proposal, ProposalError
 from services import records
-from services.batch_settings import BatchSettings
+from services.batch_settings import BatchSettings, SettingsError
 from services.container import Services
 from services.models import Batch
 from services.records import PromptIn
@@ -21,6 +21,10 @@ class ProposerFailed(RuntimeError):
 
 class NoProposer(ValueError):
     """``propose`` was asked of a deployment without a proposer."""
+
+
+class QuotaExceeded(RuntimeError):
+    """The submitter has too many motions not yet ended (``max_active_motions_per_key``)."""
 
 
 @dataclass(frozen=True)
@@ -38,9 +42,29 @@ def submit(
     request: BatchRequest,
     submitted_by: int | None = None,
     idempotency_key: str | None = None,
+    request_digest: str | None = None,
 ) -> tuple[Batch, bool]:
-    """Record the batch; (batch, created). SettingsError if its settings name what the deployment lacks."""
-    settings = request.settings.resolved(services.settings.deployment())
+    """Record the batch; (batch, created). SettingsError if its settings name what the deployment lacks,
+    SettingsError or QuotaExceeded if it would make more motions than the deployment allows."""
+    if idempotency_key is not None:  # a replay returns its batch before anything else is asked of anyone
+        existing = records.replayed_batch(session, submitted_by, idempotency_key, request_digest)
+        if existing is not None:
+            return existing, False
+    limits = services.settings
+    settings = request.settings.resolved(limits.deployment())
+    prompts_wanted = request.propose if request.propose is not None else len(request.proposals)
+    motions = prompts_wanted * request.candidates_per_prompt
+    if motions > limits.max_motions_per_batch:
+        raise SettingsError(
+            f"a batch makes at most {limits.max_motions_per_batch} motions (prompts × candidates), this one {motions}"
+        )
+    if submitted_by is not None:
+        active = records.active_motions_of(session, submitted_by)
+        if active + motions > limits.max_active_motions_per_key:
+            raise QuotaExceeded(
+                f"this API key has {active} motions not yet ended and may have at most "
+                f"{limits.max_active_motions_per_key}: wait for them, or cancel a batch"
+            )
     if request.propose is not None:
         if services.proposer is None:
             raise NoProposer("no prompt proposer is configured")
@@ -51,5 +75,6 @@ def submit(
     else:
         prompts = [PromptIn(p.text, p.details()) for p in request.proposals]
     return records.create_batch(
-        session, prompts, settings.record(), request.candidates_per_prompt, request.name, idempotency_key, submitted_by
-    )
+        session, prompts, settings.record(), request.candidates_per_prompt, request.name, idempotency_key,
+        submitted_by, request_digest,
+    )  # fmt: skip

@@ -10,6 +10,7 @@ from pipeline.prompts.grammar import GrammarProposer
 from pipeline.prompts.openai_compat import OpenAICompatProposer
 from services.dataset import DatasetStore
 from services.db import Database
+from services.dispatcher import DispatcherStatus
 from services.records import PromptIn
 from services.settings import Settings
 from workers.artifacts import ArtifactStore
@@ -25,6 +26,8 @@ class Services:
     artifacts: ArtifactStore
     dataset: DatasetStore
     proposer: Proposer | None = None
+    # The dispatcher working in this process (`unimo serve`), for /health: Dispatcher.status.
+    dispatcher_status: Callable[[], DispatcherStatus] | None = None
 
 
 def proposer_backend(settings: Settings) -> PromptProposer:

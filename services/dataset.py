@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from pipeline.motion import Motion
@@ -32,6 +33,7 @@ from pipeline.motion.formats.native import read_native, write_native
 from workers.artifacts import motion_key
 
 FORMAT = "unimo.dataset/1"
+JSON_COLUMNS = "unimo.json_columns"  # index metadata: the columns that hold JSON text of nested values
 STATE_LAYOUT = "root_pos xyz (3), root_quat w x y z (4), joints FL FR RL RR x (hip, thigh, calf) (12)"
 
 
@@ -50,6 +52,7 @@ class DatasetStore:
     def __init__(self, root: str | Path, fps: float = 50.0):
         self.root = Path(root)
         self.fps = fps
+        self._cached: tuple[int, pa.Table] | None = None  # (index mtime, index)
         for sub in ("motions", "rows", "meta"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -85,13 +88,29 @@ class DatasetStore:
     def motion_ids(self) -> list[int]:
         return sorted(int(p.stem[1:]) for p in (self.root / "motions").glob("m*.npz"))
 
+    def _entry_ids(self) -> set[int]:
+        """Motions with a file or a row (a writer that died between the two leaves one of them)."""
+        rows = {int(p.stem[1:]) for p in (self.root / "rows").glob("m*.json")}
+        return set(self.motion_ids()) | rows
+
     def prune(self, keep: Iterable[int]) -> list[int]:
         """Remove entries not in `keep` (accepted ids); returns what was removed."""
         keep_set = set(keep)
-        removed = [i for i in self.motion_ids() if i not in keep_set]
+        removed = sorted(i for i in self._entry_ids() if i not in keep_set)
         for motion_id in removed:
             self.remove(motion_id)
         return removed
+
+    def run_ids(self) -> dict[int, int | None]:
+        """Motion id → the run id its row records (None for rows written before rows carried one)."""
+        out: dict[int, int | None] = {}
+        for motion_id in sorted(self._entry_ids()):
+            try:
+                row_run = json.loads(self._row_path(motion_id).read_text()).get("run_id")
+            except (OSError, ValueError):
+                row_run = None  # a row missing or torn
+            out[motion_id] = row_run if self.contains(motion_id) else None  # no motion file: rewritten too
+        return out
 
     def read(self, motion_id: int) -> Motion:
         return read_native(self.motion_path(motion_id))
@@ -109,11 +128,10 @@ class DatasetStore:
         """Rebuild index.parquet and meta/info.json from the rows; returns the row count."""
         with self._lock():
             rows = self.rows()
-            flat = [
-                {k: (json.dumps(v, sort_keys=True) if isinstance(v, dict | list) else v) for k, v in r.items()}
-                for r in rows
-            ]
+            nested = sorted({k for r in rows for k, v in r.items() if isinstance(v, dict | list)})
+            flat = [{k: (json.dumps(v, sort_keys=True) if k in nested else v) for k, v in r.items()} for r in rows]
             table = pa.Table.from_pylist(flat) if flat else pa.table({"motion_id": pa.array([], pa.int64())})
+            table = table.replace_schema_metadata({JSON_COLUMNS: json.dumps(nested)})
             tmp = self.root / "index.parquet.tmp"
             pq.write_table(table, tmp)
             tmp.replace(self.root / "index.parquet")
@@ -130,6 +148,28 @@ class DatasetStore:
             tmp_info.write_text(json.dumps(info, indent=2))
             tmp_info.replace(self.root / "meta" / "info.json")
             return len(rows)
+
+    def page(self, after: int | None, limit: int) -> tuple[list[dict[str, Any]], int | None]:
+        """Index rows with motion ids above ``after`` (as of the index's last refresh), and the cursor of the
+        next page. Read from index.parquet, kept in memory until it changes: no row file is opened."""
+        table = self._index()
+        if after is not None:
+            table = table.filter(pc.field("motion_id") > after)
+        rows = table.slice(0, limit + 1).to_pylist()
+        nested = json.loads((table.schema.metadata or {}).get(JSON_COLUMNS.encode(), b"[]"))
+        rows = [{k: (json.loads(v) if k in nested and isinstance(v, str) else v) for k, v in r.items()} for r in rows]
+        more = len(rows) > limit
+        rows = rows[:limit]
+        return rows, (rows[-1]["motion_id"] if more and rows else None)
+
+    def _index(self) -> pa.Table:
+        path = self.root / "index.parquet"
+        if not path.exists():
+            self.refresh_index()
+        stamp = path.stat().st_mtime_ns
+        if self._cached is None or self._cached[0] != stamp:
+            self._cached = (stamp, pq.read_table(path))
+        return self._cached[1]
 
     def info(self) -> dict[str, Any]:
         path = self.root / "meta" / "info.json"

@@ -13,6 +13,8 @@ from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
+from pipeline.private_files import make_private
+
 MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
 
 
@@ -25,12 +27,19 @@ def make_engine(url: str) -> Engine:
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(conn, _record) -> None:  # type: ignore[no-untyped-def]
+            conn.isolation_level = None  # SQLAlchemy emits BEGIN itself (below): savepoints and IMMEDIATE work
             cur = conn.cursor()
             cur.execute("PRAGMA journal_mode=WAL")  # readers never block the dispatcher's writes
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.execute("PRAGMA foreign_keys=ON")
             cur.execute("PRAGMA busy_timeout=30000")
             cur.close()
+
+        @event.listens_for(engine, "begin")
+        def _sqlite_begin(conn) -> None:  # type: ignore[no-untyped-def]
+            # A write transaction takes the write lock at its start: one that read first and wrote later would
+            # fail at once (SQLITE_BUSY_SNAPSHOT) whenever another writer committed in between.
+            conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get("write") else "BEGIN")
 
         return engine
     return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=10)
@@ -57,18 +66,23 @@ class Database:
 
     def __init__(self, url: str, migrate_schema: bool = True):
         self.url = url
+        if url.startswith("sqlite") and (path := url.split("///", 1)[-1]) and path != ":memory:":
+            make_private(Path(path))  # the record (and so its WAL and SHM files, which SQLite gives its mode)
         if migrate_schema:
             migrate(url)
         self.engine = make_engine(url)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self._write_sessions = sessionmaker(self.engine.execution_options(write=True), expire_on_commit=False)
 
     @property
     def dialect(self) -> str:
         return self.engine.dialect.name
 
     @contextmanager
-    def session(self) -> Iterator[Session]:
-        with self._sessions() as session, session.begin():
+    def session(self, write: bool = False) -> Iterator[Session]:
+        """A transaction, committed on success; ``write`` for one that reads and then writes under contention
+        (on SQLite it then holds the write lock from its start; PostgreSQL needs nothing)."""
+        with (self._write_sessions if write else self._sessions)() as session, session.begin():
             yield session
 
     def dispose(self) -> None:

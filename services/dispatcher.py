@@ -11,7 +11,7 @@ import threading
 import time
 import traceback
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -19,7 +19,7 @@ import ray
 import structlog
 from pydantic import TypeAdapter, ValidationError
 from sqlalchemy import select
-from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
 
 from pipeline.gates.thresholds import GateThresholds
 from pipeline.prompts.proposal import Proposal
@@ -29,11 +29,14 @@ from services.lifecycle import MotionState, RunState, validate_pipeline
 from services.models import Batch, Motion, Prompt, StageRun
 from services.settings import Settings
 from workers.artifacts import ArtifactStore, run_prefix
-from workers.contract import StageContext, StageResult, StageSpec, check_contracts
+from workers.contract import StageContext, StageResult, StageSpec, check_contracts, storable_text
 from workers.runtime import StageRunner
 
 log = structlog.get_logger("unimo.dispatcher")
 FLUSH_EVERY_S = 5.0
+# The database cannot be reached (connections refused or dropped, SQLite busy): wait, lose nothing. Any other
+# database error is about the data (a value it refuses): that try fails instead of stalling the queue.
+OUTAGE = (OperationalError, InterfaceError)
 
 
 class Acceptor(Protocol):
@@ -42,11 +45,20 @@ class Acceptor(Protocol):
     needs: frozenset[str]  # the artifacts it takes into the dataset (some stage must make them)
 
     def __call__(
-        self, motion: Motion, batch: Batch, prompt: Prompt, outputs: dict[str, str], metrics: dict[str, dict[str, Any]]
+        self,
+        motion: Motion,
+        batch: Batch,
+        prompt: Prompt,
+        outputs: dict[str, str],
+        metrics: dict[str, dict[str, Any]],
+        run_id: int,
     ) -> None: ...
 
     def undo(self, motion_id: int) -> None:
         """Remove an entry whose acceptance did not commit."""
+
+    def reconcile(self, accepted: Mapping[int, int]) -> tuple[list[int], list[int]]:
+        """Remove entries the record does not accept; (removed, stale entries to write again)."""
 
     def flush(self) -> None:
         """Bring derived files (the dataset index) up to date."""
@@ -59,6 +71,19 @@ class _InFlight:
     batch_id: int
     stage: str
     ref: ray.ObjectRef | None
+    started: float = 0.0  # time.monotonic() at submission
+
+
+@dataclass(frozen=True)
+class DispatcherStatus:
+    """What /health reports of a dispatcher working in the same process."""
+
+    name: str
+    alive: bool  # a step completed recently
+    last_step_s: float  # seconds since the last completed step
+    in_flight: int
+    unrecorded: int  # finished tries waiting for the database
+    database_errors: int  # consecutive steps the database refused
 
 
 class Dispatcher:
@@ -89,6 +114,8 @@ class Dispatcher:
         self._unrecorded: list[tuple[_InFlight, StageResult | str]] = []  # finished, not yet in the record
         self._last_heartbeat = 0.0
         self._last_reconcile = 0.0
+        self._last_step = time.monotonic()
+        self._database_errors = 0
         self._stopped = False
         self.log = log.bind(dispatcher=self.name)
 
@@ -98,11 +125,24 @@ class Dispatcher:
         Returns the number of tries recorded. While the database is unreachable the step does nothing
         but keep Ray's finished results for later; the loop carries on."""
         try:
-            return self._step(wait_s)
-        except DBAPIError as exc:
-            self.log.warning("database_unavailable", error=str(exc.orig or exc).splitlines()[0][:200])
+            recorded = self._step(wait_s)
+        except OUTAGE as exc:
+            self._database_errors += 1
+            self.log.warning("database_unavailable", error=type(exc.orig or exc).__name__)
             time.sleep(self.settings.poll_s)
             return 0
+        self._database_errors = 0
+        self._last_step = time.monotonic()
+        return recorded
+
+    def status(self) -> DispatcherStatus:
+        idle = time.monotonic() - self._last_step
+        # A step takes at most about poll_s plus the time to record a step's results; a minute without one
+        # means the loop is stuck or gone.
+        alive = not self._stopped and idle < max(60.0, 20 * self.settings.poll_s)
+        return DispatcherStatus(
+            self.name, alive, idle, len(self.in_flight), len(self._unrecorded), self._database_errors
+        )
 
     def _step(self, wait_s: float | None) -> int:
         self._record_unrecorded()  # results that came in while the database was away, first
@@ -110,6 +150,7 @@ class Dispatcher:
         if now - self._last_reconcile >= self.settings.reconcile_s:
             self.reconcile()
         self._cancel_abandoned()
+        self._enforce_deadlines()
         self._fill()
         recorded = self._collect(self.settings.poll_s if wait_s is None else wait_s)
         self._flush()
@@ -118,15 +159,47 @@ class Dispatcher:
         return recorded
 
     def reconcile(self) -> int:
+        """Re-queue tries whose lease ran out. A last-stage try that expired may have left a dataset entry
+        (its dispatcher died between the write and the acceptance commit): that entry goes."""
         s = self.settings
         with self.db.session() as session:
             expired = records.expire_leases(
                 session, self.pipeline, s.max_attempts, s.retry_backoff_s, s.retry_backoff_max_s
             )
         self._last_reconcile = time.monotonic()
+        if self.acceptor is not None:
+            for motion_id in {m for m, stage in expired if stage == self.pipeline[-1]}:
+                self.acceptor.undo(motion_id)
         if expired:
-            self.log.info("leases_expired", count=expired)
-        return expired
+            self.log.info("leases_expired", count=len(expired))
+        return len(expired)
+
+    def reconcile_dataset(self) -> tuple[list[int], list[int]]:
+        """Make the dataset hold exactly the accepted motions, each as the try that accepted it wrote it
+        (at start: a crash between a dataset write and its commit leaves an entry the record disowns)."""
+        if self.acceptor is None:
+            return [], []
+        with self.db.session() as session:
+            accepted = records.accepting_runs(session, self.pipeline[-1])
+        removed, stale = self.acceptor.reconcile(accepted)
+        for motion_id in stale:
+            self.acceptor.undo(motion_id)
+            with self.db.session() as session:
+                self._accept(session, session.get(Motion, motion_id), accepted[motion_id], {})
+        if removed or stale:
+            self.acceptor.flush()
+            self.log.warning("dataset_reconciled", removed=len(removed), rewritten=len(stale))
+        return removed, stale
+
+    def _accept(self, session, motion: Motion, run_id: int, last_metrics: dict[str, Any] | None) -> None:
+        """Write the dataset entry of ``motion`` as try ``run_id`` accepts it (``last_metrics``: that try's, when
+        it is not recorded yet)."""
+        outputs = records.stage_inputs(session, motion.id)
+        metrics = {r.stage: r.metrics for r in motion.runs if r.state == RunState.SUCCEEDED}
+        if last_metrics is not None:
+            metrics[self.pipeline[-1].value] = last_metrics
+        batch, prompt = session.get(Batch, motion.batch_id), session.get(Prompt, motion.prompt_id)
+        self.acceptor(motion, batch, prompt, outputs, metrics, run_id)
 
     def _fill(self) -> None:
         free = self.settings.max_in_flight - len(self.in_flight)
@@ -142,7 +215,7 @@ class Dispatcher:
                 self._record_failure(_InFlight(run.id, run.motion_id, run.batch_id, run.stage, None), ctx, final=True)
                 continue
             ref = self.runner.submit(ctx)
-            self.in_flight[ref] = _InFlight(run.id, run.motion_id, ctx.batch_id, run.stage, ref)
+            self.in_flight[ref] = _InFlight(run.id, run.motion_id, ctx.batch_id, run.stage, ref, time.monotonic())
             self.log.debug("submitted", motion=run.motion_id, stage=run.stage, attempt=run.attempt)
 
     def _context(self, session, run: StageRun) -> StageContext | str:
@@ -185,6 +258,7 @@ class Dispatcher:
         ready, _ = ray.wait(list(self.in_flight), num_returns=len(self.in_flight), timeout=wait_s)
         for ref in ready:
             item = self.in_flight.pop(ref)
+            self.runner.done(ref)
             try:
                 self._unrecorded.append((item, ray.get(ref)))
             except ray.exceptions.TaskCancelledError:
@@ -198,10 +272,15 @@ class Dispatcher:
         """Record finished tries in order; while the database is away they wait here (none is lost)."""
         while self._unrecorded:
             item, outcome = self._unrecorded[0]
-            if isinstance(outcome, StageResult):
-                self._record_result(item, outcome)
-            else:
-                self._record_failure(item, outcome)
+            try:
+                if isinstance(outcome, StageResult):
+                    self._record_result(item, outcome)
+                else:
+                    self._record_failure(item, outcome)
+            except OUTAGE:
+                raise
+            except Exception as exc:  # unrecordable even as a failure: its lease runs out and it is retried
+                self.log.error("try_unrecordable", motion=item.motion_id, stage=item.stage, error=type(exc).__name__)
             self._unrecorded.pop(0)
 
     def _record_failure(self, item: _InFlight, error: str, final: bool = False) -> None:
@@ -235,18 +314,14 @@ class Dispatcher:
                     motion = session.get(Motion, item.motion_id)
                     if motion is None or motion.state != item.stage:
                         return
-                    outputs = {**records.stage_inputs(session, item.motion_id), **result.outputs}
-                    metrics = {r.stage: r.metrics for r in motion.runs if r.state == RunState.SUCCEEDED}
-                    metrics[item.stage] = result.metrics
-                    batch, prompt = session.get(Batch, motion.batch_id), session.get(Prompt, motion.prompt_id)
-                    self.acceptor(motion, batch, prompt, outputs, metrics)
+                    self._accept(session, motion, item.run_id, result.metrics)
                 state = records.record_success(
                     session,
                     self.pipeline,
                     item.run_id,
                     self.name,
                     result.passed,
-                    result.outputs,
+                    {**result.outputs},
                     result.metrics,
                     result.reason,
                     result.worker,
@@ -256,14 +331,17 @@ class Dispatcher:
         except _Discard:
             self.acceptor.undo(item.motion_id)
             return
-        except DBAPIError:  # the database is away: undo the dataset write; the result waits to be recorded
+        except OUTAGE:  # the database is away: undo the dataset write; the result waits to be recorded
             if accept:
                 self.acceptor.undo(item.motion_id)
             raise
-        except Exception as exc:  # a hook or the record failed: undo the dataset write, retry the try
+        except Exception as exc:  # the record refused the data, or a hook failed: undo, this try fails
             if accept:
                 self.acceptor.undo(item.motion_id)
-            self._record_failure(item, _describe(exc))
+            why = (
+                f"the record refused this try's result ({type(exc).__name__})" if isinstance(exc, DBAPIError) else None
+            )
+            self._record_failure(item, why or _describe(exc))
             return
         if state == MotionState.ACCEPTED:
             self._accepted_since_flush += 1
@@ -299,8 +377,18 @@ class Dispatcher:
             )
         for run_id, ref in run_ids.items():
             if run_id not in running:
-                ray.cancel(ref, force=False)
+                self.runner.stop(ref)  # Ray work stops now, actors that held it restart
                 self.in_flight.pop(ref, None)
+
+    def _enforce_deadlines(self) -> None:
+        """A try running longer than its stage's ``max_duration_s`` is stopped and fails."""
+        now = time.monotonic()
+        for ref, item in list(self.in_flight.items()):
+            limit = self.specs[item.stage].max_duration_s
+            if now - item.started > limit:
+                self.runner.stop(ref)
+                del self.in_flight[ref]
+                self._unrecorded.append((item, f"DeadlineExceeded: {item.stage} ran longer than its {limit:g} s limit"))
 
     # --- running ---------------------------------------------------------------------------------
     def run(
@@ -309,6 +397,7 @@ class Dispatcher:
         """Work until the batch (or all work) is finished; True if it finished."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         self.reconcile()
+        self.reconcile_dataset()
         while not self._stopped:
             self.step()
             if not self.in_flight and not self._unrecorded and self._finished(batch_id):
@@ -324,12 +413,13 @@ class Dispatcher:
         try:
             with self.db.session() as session:
                 return records.unfinished(session, batch_id) == 0
-        except DBAPIError:
+        except OUTAGE:
             return False  # cannot tell while the database is away
 
     def serve(self, stop: threading.Event) -> None:
         """Work on whatever is submitted until `stop` is set (the `unimo serve` loop)."""
         self.reconcile()
+        self.reconcile_dataset()
         while not stop.is_set() and not self._stopped:
             self.step()
         self.stop(release=True)
@@ -341,7 +431,7 @@ class Dispatcher:
         self._flush(force=True)
         if release and self.in_flight:
             for ref in self.in_flight:
-                ray.cancel(ref, force=False)
+                ray.cancel(ref, force=False)  # the runner's shutdown below ends its actors
             with self.db.session() as session:
                 records.release_runs(session, self.name, [i.run_id for i in self.in_flight.values()])
         self.in_flight.clear()
@@ -361,4 +451,4 @@ def _describe(exc: BaseException) -> str:
     lines = str(cause).strip().splitlines()
     head = f"{type(cause).__name__}: {lines[-1] if lines else ''}"
     detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-    return f"{head}\n{detail}"[:4000]
+    return storable_text(f"{head}\n{detail}"[:4000])

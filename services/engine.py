@@ -47,7 +47,7 @@ class Engine:
         """A dispatcher over Ray (started here, or joined per the settings) writing accepted motions to the
         dataset."""
         s = self.services.settings
-        runtime.connect(s.ray_address, s.ray_num_cpus)
+        runtime.connect(s.ray_address, s.ray_num_cpus, token_path=s.home / "ray_auth_token")
         acceptor = DatasetAcceptor(self.services.artifacts, self.services.dataset)
         return Dispatcher(self.services.db, self.specs, self.services.artifacts, s, acceptor=acceptor, name=name)
 

@@ -54,6 +54,8 @@ class Base(DeclarativeBase):
 
 class Batch(Base):
     __tablename__ = "batches"
+    # An idempotency key belongs to the API key that used it.
+    __table_args__ = (UniqueConstraint("submitted_by", "idempotency_key", name="uq_batches_submitter_idempotency"),)
 
     id: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=True)
     name: Mapped[str] = mapped_column(String(200), default="")
@@ -62,7 +64,8 @@ class Batch(Base):
     # Everything that explains a result later: stage list, stage settings, gate thresholds.
     settings: Mapped[dict[str, Any]] = mapped_column(default=dict)
     candidates_per_prompt: Mapped[int] = mapped_column(Integer, default=1)
-    idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, default=None)
+    idempotency_key: Mapped[str | None] = mapped_column(String(200), default=None)
+    request_digest: Mapped[str | None] = mapped_column(String(64), default=None)  # sha256 of the request it answered
     submitted_by: Mapped[int | None] = mapped_column(ForeignKey("api_keys.id"), default=None)
 
     prompts: Mapped[list[Prompt]] = relationship(back_populates="batch", order_by="Prompt.index")

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from sqlalchemy import func, insert, select, update
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from services import lifecycle
@@ -26,6 +27,17 @@ class PromptIn:
 
 
 # --- batches -------------------------------------------------------------------------------------
+class IdempotencyConflict(ValueError):
+    """An idempotency key used again with a different request."""
+
+
+def replayed_batch(session: Session, submitted_by: int | None, key: str, digest: str | None) -> Batch | None:
+    existing = session.scalar(select(Batch).where(Batch.submitted_by == submitted_by, Batch.idempotency_key == key))
+    if existing is not None and existing.request_digest != digest:
+        raise IdempotencyConflict(f"Idempotency-Key {key!r} was already used with a different request")
+    return existing
+
+
 def create_batch(
     session: Session,
     prompts: Sequence[PromptIn],
@@ -34,13 +46,16 @@ def create_batch(
     name: str = "",
     idempotency_key: str | None = None,
     submitted_by: int | None = None,
+    request_digest: str | None = None,
 ) -> tuple[Batch, bool]:
     """Insert a batch with its prompts and candidate motions; (batch, created).
 
-    With an idempotency key already used, returns that earlier batch and created=False.
+    An idempotency key is the submitter's: used again with the same request (``request_digest``) it returns
+    that earlier batch and created=False, with another request IdempotencyConflict. Concurrent requests with
+    one key all get the one batch (the loser of the unique constraint reads the winner's).
     """
     if idempotency_key is not None:
-        existing = session.scalar(select(Batch).where(Batch.idempotency_key == idempotency_key))
+        existing = replayed_batch(session, submitted_by, idempotency_key, request_digest)
         if existing is not None:
             return existing, False
     batch = Batch(
@@ -49,9 +64,19 @@ def create_batch(
         candidates_per_prompt=candidates_per_prompt,
         idempotency_key=idempotency_key,
         submitted_by=submitted_by,
+        request_digest=request_digest,
     )
-    session.add(batch)
-    session.flush()
+    try:
+        with session.begin_nested():
+            session.add(batch)
+            session.flush()
+    except IntegrityError:
+        if idempotency_key is None:
+            raise
+        existing = replayed_batch(session, submitted_by, idempotency_key, request_digest)
+        if existing is None:
+            raise
+        return existing, False
     now = utcnow()
     prompt_ids = session.scalars(
         insert(Prompt).returning(Prompt.id, sort_by_parameter_order=True),
@@ -73,6 +98,20 @@ def create_batch(
         ],
     )
     return batch, True
+
+
+def active_motions_of(session: Session, submitted_by: int) -> int:
+    """Motions of this API key's batches that have not ended."""
+    active = [s.value for s in lifecycle.ACTIVE]
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(Motion)
+            .join(Batch, Batch.id == Motion.batch_id)
+            .where(Batch.submitted_by == submitted_by, Motion.state.in_(active))
+        )
+        or 0
+    )
 
 
 def cancel_batch(session: Session, batch_id: int) -> int:
@@ -140,19 +179,45 @@ def move_run(session: Session, run_id: int, current: RunState, target: RunState,
 
 
 def claim_runs(session: Session, dispatcher: str, limit: int, lease_s: float) -> list[StageRun]:
-    """Claim ready queued tries (``FOR UPDATE SKIP LOCKED`` where the database has it)."""
+    """Claim ready queued tries, batches sharing the slots: a batch's n-th oldest ready try ranks n plus the
+    tries it already has running, so the batch with the fewest in flight goes next and a large batch cannot
+    starve a small one. Rows are locked ``FOR UPDATE SKIP LOCKED`` where the database has it (PostgreSQL
+    forbids that beside a window function, hence two statements)."""
     if limit <= 0:
         return []
     session.flush()  # rows added in this session get their not_before before we take "now"
     now = utcnow()
-    runs = session.scalars(
-        select(StageRun)
+    turn = func.row_number().over(partition_by=StageRun.batch_id, order_by=(StageRun.not_before, StageRun.id))
+    ready = (
+        select(StageRun.id, StageRun.batch_id, turn.label("turn"))
         .join(Motion, Motion.id == StageRun.motion_id)
         .where(StageRun.state == RunState.QUEUED, StageRun.not_before <= now, Motion.state == StageRun.stage)
-        .order_by(StageRun.not_before, StageRun.id)
+        .subquery()
+    )
+    running = (
+        select(StageRun.batch_id, func.count().label("n"))
+        .where(StageRun.state == RunState.RUNNING)
+        .group_by(StageRun.batch_id)
+        .subquery()
+    )
+    rank = ready.c.turn + func.coalesce(running.c.n, 0)
+    picked = session.scalars(
+        select(ready.c.id)
+        .outerjoin(running, running.c.batch_id == ready.c.batch_id)
+        .where(ready.c.turn <= limit)
+        .order_by(rank, ready.c.id)
         .limit(limit)
-        .with_for_update(skip_locked=True, of=StageRun)
     ).all()
+    if not picked:
+        return []
+    runs = session.scalars(
+        select(StageRun)
+        .where(StageRun.id.in_(picked), StageRun.state == RunState.QUEUED)
+        .order_by(StageRun.id)
+        .with_for_update(skip_locked=True)
+    ).all()
+    order = {run_id: i for i, run_id in enumerate(picked)}
+    runs = sorted(runs, key=lambda r: order[r.id])
     claimed = []
     for run in runs:
         if move_run(
@@ -293,15 +358,15 @@ def expire_leases(
     backoff_s: float,
     backoff_max_s: float,
     now: datetime | None = None,
-) -> int:
-    """Re-dispatch tries whose lease ran out (their worker or dispatcher died)."""
+) -> list[tuple[int, str]]:
+    """Re-dispatch tries whose lease ran out (their worker or dispatcher died); the (motion id, stage) of each."""
     now = now or utcnow()
     runs = session.scalars(
         select(StageRun)
         .where(StageRun.state == RunState.RUNNING, StageRun.lease_expires_at < now)
         .with_for_update(skip_locked=True)
     ).all()
-    expired = 0
+    expired = []
     for run in runs:
         if move_run(
             session,
@@ -313,7 +378,7 @@ def expire_leases(
             lease_expires_at=None,
         ):
             _retry_or_fail(session, pipeline, run, "lease expired", max_attempts, backoff_s, backoff_max_s)
-            expired += 1
+            expired.append((run.motion_id, run.stage))
     return expired
 
 
@@ -340,6 +405,39 @@ def stage_inputs(session: Session, motion_id: int) -> dict[str, str]:
     for run in rows:
         merged.update(run.outputs or {})
     return merged
+
+
+def accepting_runs(session: Session, last_stage: str) -> dict[int, int]:
+    """Accepted motion id → the id of the last-stage try that accepted it."""
+    rows = session.execute(
+        select(Motion.id, StageRun.id)
+        .join(StageRun, StageRun.motion_id == Motion.id)
+        .where(Motion.state == MotionState.ACCEPTED, StageRun.stage == last_stage, StageRun.state == RunState.SUCCEEDED)
+    ).all()
+    return dict(rows)
+
+
+@dataclass(frozen=True)
+class Backlog:
+    pending: int  # motions not started
+    queued: int  # tries ready to run
+    running: int
+    oldest_queued_s: float | None  # how long the oldest ready try has waited
+
+
+def backlog(session: Session) -> Backlog:
+    now = utcnow()
+    pending = session.scalar(select(func.count()).select_from(Motion).where(Motion.state == MotionState.PENDING))
+    queued, oldest = session.execute(
+        select(func.count(), func.min(StageRun.not_before)).where(
+            StageRun.state == RunState.QUEUED, StageRun.not_before <= now
+        )
+    ).one()
+    running = session.scalar(select(func.count()).select_from(StageRun).where(StageRun.state == RunState.RUNNING))
+    if oldest is not None and oldest.tzinfo is None:  # SQLite's aggregate bypasses the column type
+        oldest = oldest.replace(tzinfo=UTC)
+    waited = (now - oldest).total_seconds() if oldest is not None else None
+    return Backlog(int(pending or 0), int(queued or 0), int(running or 0), waited)
 
 
 def state_counts(session: Session, batch_id: int | None = None) -> dict[str, int]:

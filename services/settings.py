@@ -51,7 +51,10 @@ class Settings(BaseSettings):
 
     # API.
     require_keys_for_reads: bool = False
+    public_url: str = Field("", description="Origin of artifact links (https://unimo.example.org); empty: paths")
     max_prompts_per_batch: int = 10_000
+    max_motions_per_batch: int = 10_000  # prompts × candidates
+    max_active_motions_per_key: int = 100_000  # motions of one API key's batches not yet ended
     max_prompt_chars: int = 2_000
     max_request_bytes: int = 2_000_000
 

@@ -76,6 +76,13 @@ class StageResult:
         if not self.passed and not self.reason:
             raise ValueError("a rejecting stage must give a reason")
         self.metrics = finite_metrics(self.metrics)
+        if self.reason is not None:
+            self.reason = storable_text(self.reason)
+
+
+def storable_text(text: str) -> str:
+    """Text every database stores: no NUL (PostgreSQL refuses it), no lone surrogates (not UTF-8)."""
+    return text.replace("\x00", "").encode("utf-8", "replace").decode("utf-8")
 
 
 def finite_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -88,7 +95,9 @@ def finite_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
             return {str(k): plain(v, f"{path}{k}.") for k, v in value.items()}
         if isinstance(value, list | tuple):
             return [plain(v, f"{path}{i}.") for i, v in enumerate(value)]
-        if isinstance(value, bool | str) or value is None:
+        if isinstance(value, str):
+            return storable_text(value)
+        if isinstance(value, bool) or value is None:
             return value
         if hasattr(value, "item"):  # numpy / torch scalar
             value = value.item()
@@ -123,6 +132,7 @@ class StageSpec:
     resources: dict[str, float] = field(default_factory=dict)
     actors: int = 1  # actor pool size, for class stages
     max_concurrency: int = 1  # tries one actor runs at once (several motions per GPU)
+    max_duration_s: float = 3600.0  # a try still running after this fails (and is stopped)
 
     @property
     def is_actor(self) -> bool:

@@ -3,22 +3,39 @@
 from __future__ import annotations
 
 import os
+import secrets
 import socket
+from pathlib import Path
 from typing import Any
 
 import ray
 
+from pipeline.private_files import write_private
 from workers.contract import StageContext, StageResult, StageSpec
 
 
-def connect(address: str = "", num_cpus: int | None = None) -> None:
-    """Join a Ray cluster by address, or start Ray on this machine; no-op when already connected."""
+def connect(address: str = "", num_cpus: int | None = None, token_path: Path | None = None) -> None:
+    """Join a Ray cluster by address (its own token authentication applies: RAY_AUTH_TOKEN[_PATH]), or start
+    Ray on this machine; no-op when already connected.
+
+    Ray's gRPC servers listen on every interface and Ray 2.61 has no setting to bind them to loopback, so the
+    embedded instance runs with Ray's token authentication: a random token in ``token_path`` (mode 600) that
+    only this service's processes read. Without it, anyone who reaches a port could run code as the service.
+    """
     if ray.is_initialized():
         return
     if address:
         ray.init(address=address, log_to_driver=False)
-    else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        return
+    if token_path is not None and "RAY_AUTH_MODE" not in os.environ:
+        os.environ["RAY_AUTH_MODE"] = "token"  # workers inherit it, and the token's path
+        os.environ["RAY_AUTH_TOKEN_PATH"] = str(_private_token(token_path.resolve()))
+    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+
+
+def _private_token(path: Path) -> Path:
+    """A random token in a file only its owner can read, made once."""
+    return path if path.exists() else write_private(path, secrets.token_hex(32))
 
 
 def _identity() -> str:
@@ -56,6 +73,7 @@ class StageRunner:
         self.specs = {s.stage: s for s in specs}
         self._pools: dict[str, list[Any]] = {}
         self._next: dict[str, int] = {}
+        self._actor_of: dict[ray.ObjectRef, Any] = {}  # an actor try's ref → the actor running it
 
     def _pool(self, spec: StageSpec) -> list[Any]:
         if spec.stage not in self._pools:
@@ -76,14 +94,31 @@ class StageRunner:
             pool = self._pool(spec)
             actor = pool[self._next[spec.stage] % len(pool)]
             self._next[spec.stage] += 1
-            return actor.run.remote(ctx)
+            ref = actor.run.remote(ctx)
+            self._actor_of[ref] = actor
+            return ref
         options: dict[str, Any] = {"num_cpus": spec.num_cpus, "num_gpus": spec.num_gpus}
         if spec.resources:
             options["resources"] = spec.resources
         return _run_task.options(**options).remote(spec.fn, ctx)
+
+    def done(self, ref: ray.ObjectRef) -> None:
+        """Forget a finished try."""
+        self._actor_of.pop(ref, None)
+
+    def stop(self, ref: ray.ObjectRef) -> None:
+        """Stop a try now: a task's worker process is killed; an actor is restarted (its model loads again)
+        since a running actor method cannot be interrupted, and the actor's other tries fail and are retried."""
+        actor = self._actor_of.pop(ref, None)
+        if actor is None:
+            ray.cancel(ref, force=True)
+        else:
+            ray.cancel(ref)  # a try still queued in the actor never starts
+            ray.kill(actor, no_restart=False)
 
     def shutdown(self) -> None:
         for pool in self._pools.values():
             for actor in pool:
                 ray.kill(actor)
         self._pools.clear()
+        self._actor_of.clear()

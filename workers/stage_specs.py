@@ -43,6 +43,7 @@ PRODUCT_STAGES: tuple[StageSpec, ...] = (
     StageSpec(
         "tracking", tracking.Track, TrackingSettings, needs=frozenset({A.MOTION}),
         makes=frozenset({A.POLICY_ONNX, A.POLICY_JSON, A.POLICY_CHECKPOINT}), num_cpus=0.25, max_concurrency=4,
+        max_duration_s=6 * 3600.0,  # a pack of motions at the paper's budget
     ),
 )  # fmt: skip
 
@@ -58,6 +59,7 @@ class StageResources:
     resources: dict[str, float] | None = None  # custom resources pin a stage to a worker group
     actors: int | None = None
     max_concurrency: int | None = None
+    max_duration_s: float | None = None
 
     def overrides(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}

@@ -6,7 +6,6 @@ UNIMO_HOME) through the very same API code a server runs, so both paths behave a
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,6 +16,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from pipeline.private_files import write_private
 from services import apikeys
 from services.container import Services, build_services
 from services.settings import Settings
@@ -51,8 +51,7 @@ def _local_key(services: Services) -> str:
                 return token
     with services.db.session() as s:
         token = apikeys.create_key(s, "local cli")[1]
-    path.write_text(token)
-    os.chmod(path, 0o600)
+    write_private(path, token)
     return token
 
 

@@ -30,6 +30,7 @@ def serve(
     worker: threading.Thread | None = None
     if dispatch:
         dispatcher = engine.dispatcher()
+        engine.services.dispatcher_status = dispatcher.status
         worker = threading.Thread(target=dispatcher.serve, args=(stop,), name="dispatcher", daemon=True)
         worker.start()
         err.print(f"dispatching stages {engine.stages} as {dispatcher.name}")

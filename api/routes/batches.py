@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from typing import Annotated
 
 from fastapi import APIRouter, Header, HTTPException, Query, Response, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from api.deps import IdPath, IdQuery, ReadAccess, ServicesDep, SessionDep, WriteKey
+from api.deps import IdPath, IdQuery, ReadAccess, ServicesDep, SessionDep, WriteKey, WriteSessionDep
 from api.schemas.actions import BatchCreate
 from api.schemas.responses import BatchOut, BatchPage
 from services import batches, queries, records
 from services.batch_settings import SettingsError
-from services.batches import BatchRequest, NoProposer, ProposerFailed
+from services.batches import BatchRequest, NoProposer, ProposerFailed, QuotaExceeded
 from services.lifecycle import TERMINAL
 from services.models import Batch, Prompt
+from services.records import IdempotencyConflict
 
 router = APIRouter(prefix="/batches", tags=["batches"])
 
@@ -46,20 +49,28 @@ def batch_out(session: Session, batch: Batch, counts: dict[str, int] | None = No
 def submit_batch(
     body: BatchCreate,
     services: ServicesDep,
-    session: SessionDep,
+    session: WriteSessionDep,
     key: WriteKey,
     response: Response,
-    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    idempotency_key: Annotated[
+        str | None,
+        Header(pattern=r"^[\x21-\x7e]{1,200}$", description="Replays of this key by the same API key return its batch"),
+    ] = None,
 ) -> BatchOut:
     limits = services.settings
     errors = body.limit_errors(limits.max_prompts_per_batch, limits.max_prompt_chars)
     if errors:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "; ".join(errors))
     request = BatchRequest(body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name)
+    digest = hashlib.sha256(json.dumps(body.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()
     try:
-        batch, created = batches.submit(session, services, request, key.id, idempotency_key)
+        batch, created = batches.submit(session, services, request, key.id, idempotency_key, digest)
     except (SettingsError, NoProposer) as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
+    except QuotaExceeded as exc:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, str(exc)) from None
+    except IdempotencyConflict as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     except ProposerFailed as exc:  # the LLM endpoint is down or talks nonsense: say so, keep nothing
         raise HTTPException(status.HTTP_502_BAD_GATEWAY, str(exc)) from None
     if not created:
@@ -90,7 +101,7 @@ def get_batch(batch_id: IdPath, session: SessionDep) -> BatchOut:
 
 
 @router.post("/{batch_id}/cancel", response_model=BatchOut)
-def cancel_batch(batch_id: IdPath, session: SessionDep, key: WriteKey) -> BatchOut:
+def cancel_batch(batch_id: IdPath, session: WriteSessionDep, key: WriteKey) -> BatchOut:
     batch = _get(session, batch_id)
     records.cancel_batch(session, batch_id)
     session.flush()

@@ -1,4 +1,5 @@
-"""The dataset manifest: format information and the accepted motions' index rows."""
+"""The dataset manifest: format information and the accepted motions' index rows (as of the index's last
+refresh: the dispatcher refreshes it every few seconds while it accepts motions)."""
 
 from __future__ import annotations
 
@@ -16,9 +17,5 @@ router = APIRouter(prefix="/dataset", tags=["dataset"], dependencies=[ReadAccess
 def manifest(
     services: ServicesDep, cursor: IdQuery = None, limit: Annotated[int, Query(ge=1, le=1000)] = 200
 ) -> DatasetManifest:
-    rows = [r for r in services.dataset.rows() if cursor is None or r["motion_id"] > cursor]
-    page = rows[:limit]
-    more = len(rows) > limit
-    return DatasetManifest(
-        info=services.dataset.info(), motions=page, next_cursor=page[-1]["motion_id"] if more and page else None
-    )
+    rows, next_cursor = services.dataset.page(cursor, limit)
+    return DatasetManifest(info=services.dataset.info(), motions=rows, next_cursor=next_cursor)

@@ -15,9 +15,16 @@ from services.models import Motion
 router = APIRouter(prefix="/motions", tags=["motions"], dependencies=[ReadAccess])
 
 
+def artifact_link(request: Request, key: str) -> str:
+    """The download link of an artifact: a path, or an absolute URL under the configured ``public_url`` —
+    never built from the request's Host header, which a client chooses."""
+    path = request.app.url_path_for("download_artifact", key=key)
+    return request.app.state.services.settings.public_url.rstrip("/") + path
+
+
 def motion_out(m: Motion, request: Request) -> MotionOut:
     videos = [r.outputs["video"] for r in m.runs if r.state == RunState.SUCCEEDED and "video" in (r.outputs or {})]
-    video = str(request.url_for("download_artifact", key=videos[-1])) if videos else None
+    video = artifact_link(request, videos[-1]) if videos else None
     return MotionOut(
         id=m.id,
         batch_id=m.batch_id,
@@ -62,9 +69,7 @@ def get_motion(motion_id: IdPath, session: SessionDep, request: Request) -> Moti
             metrics=r.metrics or {},
             reason=r.reason,
             error=r.error,
-            artifacts={
-                name: str(request.url_for("download_artifact", key=key)) for name, key in (r.outputs or {}).items()
-            },
+            artifacts={name: artifact_link(request, key) for name, key in (r.outputs or {}).items()},
         )
         for r in motion.runs
     ]

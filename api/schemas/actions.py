@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -9,6 +10,38 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from pipeline.prompts.proposal import BehaviourCall, Proposal
 from services.batch_settings import BatchSettings
 from services.presets import PRESETS, PresetName, with_preset
+
+MAX_DEPTH = 32  # nesting of a request body; settings need 6
+MAX_SAFE_INT = 2**53  # JSON numbers beyond it are not exact in most clients
+
+
+def plain_json_problem(data: Any, path: str = "", depth: int = 0) -> str | None:
+    """Why a decoded JSON body cannot be stored as it is, or None: too deep, a NaN or infinite or huge
+    number, a string with NUL or a lone surrogate (neither fits PostgreSQL text or UTF-8)."""
+    if depth > MAX_DEPTH:
+        return f"{path or 'body'}: nested deeper than {MAX_DEPTH} levels"
+    if isinstance(data, dict):
+        for key, value in data.items():
+            where = f"{path}.{key}" if path else str(key)
+            problem = plain_json_problem(key, where, depth + 1) or plain_json_problem(value, where, depth + 1)
+            if problem:
+                return problem
+    elif isinstance(data, list):
+        for i, value in enumerate(data):
+            if problem := plain_json_problem(value, f"{path}[{i}]", depth + 1):
+                return problem
+    elif isinstance(data, float) and not math.isfinite(data):
+        return f"{path}: NaN and Infinity are not numbers here"
+    elif isinstance(data, int) and not isinstance(data, bool) and abs(data) > MAX_SAFE_INT:
+        return f"{path}: {MAX_SAFE_INT} is the largest number accepted"
+    elif isinstance(data, str):
+        if "\x00" in data:
+            return f"{path}: NUL characters are not accepted"
+        try:
+            data.encode("utf-8")
+        except UnicodeEncodeError:
+            return f"{path}: not valid Unicode (a lone surrogate)"
+    return None
 
 
 class PromptSpec(BaseModel):
@@ -27,11 +60,7 @@ class PromptSpec(BaseModel):
     @field_validator("text", "generation_prompt", "instruction", "description")
     @classmethod
     def _clean(cls, value: str | None) -> str | None:
-        if value is None:
-            return value
-        if "\x00" in value:
-            raise ValueError("must not contain NUL characters")
-        return value.strip()
+        return value if value is None else value.strip()
 
     @field_validator("text")
     @classmethod
@@ -64,7 +93,10 @@ class BatchCreate(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _apply_preset(cls, data: Any) -> Any:
-        """The preset's settings under the batch's own, before either is validated."""
+        """Only plain, storable JSON; then the preset's settings under the batch's own, before either is
+        validated."""
+        if problem := plain_json_problem(data):
+            raise ValueError(problem)
         if isinstance(data, dict) and isinstance(data.get("preset"), str) and data["preset"] in PRESETS:
             own = data.get("settings") or {}
             if isinstance(own, dict):

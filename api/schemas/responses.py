@@ -88,7 +88,25 @@ class DatasetManifest(BaseModel):
     next_cursor: int | None
 
 
+class DispatcherHealth(BaseModel):
+    name: str
+    alive: bool = Field(description="A step of its loop completed within the last minute")
+    last_step_s: float
+    in_flight: int
+    unrecorded: int = Field(description="Finished tries waiting for the database")
+    database_errors: int = Field(description="Consecutive steps the database refused")
+
+
+class BacklogOut(BaseModel):
+    pending: int
+    queued: int = Field(description="Tries ready to run")
+    running: int
+    oldest_queued_s: float | None
+
+
 class Health(BaseModel):
-    status: str
+    status: str = Field(description="ok, or degraded when the database or this process's dispatcher is not")
     database: str
     version: str
+    dispatcher: DispatcherHealth | None = Field(None, description="The dispatcher of this process, if it runs one")
+    backlog: BacklogOut | None = None

@@ -26,6 +26,12 @@ spec:
             - {name: UNIMO_MODELS, value: '{"wan22": {"wan22": "/data/weights/Wan2.2-I2V-A14B"}}'}
             - name: UNIMO_ENDPOINTS
               valueFrom: {secretKeyRef: {name: unimo-endpoints, key: endpoints.json, optional: true}}
+            # A Ray driver of a cluster with token authentication (infra/k8s/raycluster.yaml).
+            - {name: RAY_AUTH_MODE, value: token}
+            - name: RAY_AUTH_TOKEN
+              valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}
+            # Reads need a key too when the API is reachable beyond the cluster.
+            - {name: UNIMO_REQUIRE_KEYS_FOR_READS, value: "true"}
           readinessProbe: {httpGet: {path: /api/v1/health, port: 8000}}
           volumeMounts: [{name: data, mountPath: /data}]
       volumes: [{name: data, persistentVolumeClaim: {claimName: unimo-data}}]

@@ -1,6 +1,9 @@
 # KubeRay RayCluster for unimo: a head (no work scheduled on it) and three autoscaled worker groups.
 # GPU groups advertise custom resources that the stage resource settings pin work to
 # (UNIMO_STAGE_RESOURCES, see infra/k8s/control-plane.yaml).
+# Ray's ports accept only callers with the cluster's token (Ray token authentication): every Ray container
+# and every driver reads it from the Secret unimo-ray-token (make one: kubectl create secret generic
+# unimo-ray-token --from-literal=token=$(openssl rand -hex 32)). Keep the pods' network private as well.
 apiVersion: ray.io/v1
 kind: RayCluster
 metadata:
@@ -16,6 +19,7 @@ spec:
         containers:
           - name: ray-head
             image: unimo:latest
+            env: [{name: RAY_AUTH_MODE, value: token}, {name: RAY_AUTH_TOKEN, valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}}]
             resources: {requests: {cpu: "2", memory: 8Gi}, limits: {cpu: "2", memory: 8Gi}}
             volumeMounts: [{name: data, mountPath: /data}]
         volumes: [{name: data, persistentVolumeClaim: {claimName: unimo-data}}]
@@ -30,6 +34,7 @@ spec:
           containers:
             - name: ray-worker
               image: unimo:latest
+              env: [{name: RAY_AUTH_MODE, value: token}, {name: RAY_AUTH_TOKEN, valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}}]
               resources: {requests: {cpu: "16", memory: 32Gi}, limits: {cpu: "16", memory: 32Gi}}
               volumeMounts: [{name: data, mountPath: /data}]
           volumes: [{name: data, persistentVolumeClaim: {claimName: unimo-data}}]
@@ -43,6 +48,7 @@ spec:
           containers:
             - name: ray-worker
               image: unimo:latest
+              env: [{name: RAY_AUTH_MODE, value: token}, {name: RAY_AUTH_TOKEN, valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}}]
               resources:
                 requests: {cpu: "8", memory: 96Gi, nvidia.com/gpu: "1"}
                 limits: {cpu: "8", memory: 96Gi, nvidia.com/gpu: "1"}
@@ -58,7 +64,7 @@ spec:
           containers:
             - name: ray-worker
               image: unimo:latest
-              env: [{name: WARP_CACHE_PATH, value: /data/warp-cache}]
+              env: [{name: RAY_AUTH_MODE, value: token}, {name: RAY_AUTH_TOKEN, valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}}, {name: WARP_CACHE_PATH, value: /data/warp-cache}]
               resources:
                 requests: {cpu: "8", memory: 32Gi, nvidia.com/gpu: "1"}
                 limits: {cpu: "8", memory: 32Gi, nvidia.com/gpu: "1"}

@@ -14,5 +14,15 @@ spec:
       UNIMO_DATASET_DIR: /data/dataset
       UNIMO_RAY_ADDRESS: auto
       UNIMO_STAGE_RESOURCES: '{"generating": {"resources": {"gpu_generation": 1}}, "tracking": {"num_gpus": 1, "resources": {"gpu_tracking": 1}, "max_concurrency": 8}}'
+  submitterPodTemplate:  # the token of the cluster (Ray token authentication, infra/k8s/raycluster.yaml)
+    spec:
+      restartPolicy: Never
+      containers:
+        - name: ray-job-submitter
+          image: unimo:latest
+          env:
+            - {name: RAY_AUTH_MODE, value: token}
+            - name: RAY_AUTH_TOKEN
+              valueFrom: {secretKeyRef: {name: unimo-ray-token, key: token}}
   shutdownAfterJobFinishes: false
   ttlSecondsAfterFinished: 3600

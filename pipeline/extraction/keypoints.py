@@ -174,7 +174,7 @@ def train(
     step = 0
     latest = out_dir / "latest.pt"
     if resume and latest.exists():
-        state = torch.load(latest, map_location=settings.device, weights_only=False)
+        state = torch.load(latest, map_location=settings.device, weights_only=True)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         schedule.load_state_dict(state["schedule"])
@@ -234,7 +234,7 @@ def save_checkpoint(
 # --- inference -----------------------------------------------------------------------------------
 class KeypointDetector:
     def __init__(self, checkpoint: str | Path, device: str = "cpu"):
-        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        state = torch.load(checkpoint, map_location=device, weights_only=True)
         if state.get("format") != "unimo.keypoint-model/1":
             raise ValueError(f"{checkpoint}: not a unimo keypoint model")
         config = state["config"]

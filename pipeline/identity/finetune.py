@@ -91,7 +91,7 @@ def save_bank(path: Path | None, features: torch.Tensor, size: int, tau: float) 
 
 
 def load_bank(path: str | Path) -> torch.Tensor:
-    data = torch.load(path, map_location="cpu")
+    data = torch.load(path, map_location="cpu", weights_only=True)
     return data["bank"] if isinstance(data, dict) else data
 
 
@@ -184,7 +184,7 @@ class Finetuner:
         start, margin = 0, cfg.margin
         found = _checkpoints(self.out_dir)
         if found:
-            state = torch.load(found[-1] / "state.pt", map_location="cpu", weights_only=False)
+            state = torch.load(found[-1] / "state.pt", map_location="cpu", weights_only=True)
             set_peft_model_state_dict(accelerator.unwrap_model(transformer), state["lora"])
             optimizer.load_state_dict(state["optimizer"])
             start, margin = state["step"], state["margin"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from services import apikeys
 from services.models import Batch
 from tests.seed import seed_batch
 
@@ -293,3 +294,172 @@ def test_propose_n_uses_the_configured_proposer(client, services, auth):
     details = client.get(f"/api/v1/motions/{motion['id']}").json()["prompt_details"]
     assert details["generation_prompt"].startswith("Using the given image") and details["instruction"]
     assert details["behaviours"]
+
+
+def test_health_reports_the_dispatchers_liveness_and_the_backlog(client, services, auth):
+    from services.dispatcher import DispatcherStatus
+
+    client.post("/api/v1/batches", json={"prompts": ["a", "b"]}, headers=auth)
+    h = client.get("/api/v1/health").json()
+    assert h["status"] == "ok" and h["backlog"]["pending"] == 2 and h["dispatcher"] is None
+    services.dispatcher_status = lambda: DispatcherStatus("d1", True, 0.4, 3, 0, 0)
+    assert client.get("/api/v1/health").json()["dispatcher"]["in_flight"] == 3
+    services.dispatcher_status = lambda: DispatcherStatus("d1", False, 95.0, 3, 2, 40)  # stuck on the database
+    r = client.get("/api/v1/health")
+    assert r.status_code == 503 and r.json()["status"] == "degraded"
+    assert r.json()["dispatcher"]["database_errors"] == 40
+
+
+# --- security and reliability (what an independent probe found) ----------------------------------------
+def test_a_folder_or_a_symlink_out_of_the_store_is_not_an_artifact(client, services, tmp_path):
+    services.artifacts.put_bytes("m00000001/generating/1/video.mp4", b"clip")
+    outside = tmp_path / "outside.txt"
+    outside.write_text("root:x:0:0")
+    link = tmp_path / "artifacts" / "m00000001" / "generating" / "1" / "escape.txt"
+    link.symlink_to(outside)
+    for key in ("m00000001/generating", "m00000001/generating/1", "m00000001/generating/1/escape.txt"):
+        r = client.get(f"/api/v1/artifacts/{key}")
+        assert r.status_code == 404 and b"root:" not in r.content, key
+    ok = client.get("/api/v1/artifacts/m00000001/generating/1/video.mp4")
+    assert ok.content == b"clip" and ok.headers["x-content-type-options"] == "nosniff"
+    assert ok.headers["content-disposition"] == 'attachment; filename="video.mp4"'
+
+
+def test_links_never_echo_the_host_a_client_sends(client, services):
+    seed_batch(services.db, services.artifacts, n=3)
+    motion = client.get("/api/v1/motions", headers={"Host": "evil.example"}).json()["items"][0]
+    assert motion["video"].startswith("/api/v1/artifacts/") and "evil" not in str(motion)
+    services.settings.public_url = "https://unimo.example.org/"
+    motion = client.get("/api/v1/motions", headers={"Host": "evil.example"}).json()["items"][0]
+    assert motion["video"].startswith("https://unimo.example.org/api/v1/artifacts/")
+
+
+def test_an_idempotency_key_replays_exactly_and_belongs_to_its_api_key(client, services, auth):
+    with services.db.session() as s:
+        other = {"Authorization": f"Bearer {apikeys.create_key(s, 'other')[1]}"}
+    first = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=auth | {"Idempotency-Key": "k1"})
+    replay = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=auth | {"Idempotency-Key": "k1"})
+    assert (first.status_code, replay.status_code) == (201, 200) and first.json()["id"] == replay.json()["id"]
+    changed = client.post("/api/v1/batches", json={"prompts": ["bow"]}, headers=auth | {"Idempotency-Key": "k1"})
+    assert changed.status_code == 409 and "different request" in changed.text
+    theirs = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=other | {"Idempotency-Key": "k1"})
+    assert theirs.status_code == 201 and theirs.json()["id"] != first.json()["id"]  # keys are per API key
+    for blank in ("", " "):
+        r = client.post("/api/v1/batches", json={"prompts": ["sit"]}, headers=auth | {"Idempotency-Key": blank})
+        assert r.status_code == 422
+
+
+def test_concurrent_submits_with_one_idempotency_key_all_get_the_one_batch(services, auth):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+
+    app = create_app(services)
+    headers = auth | {"Idempotency-Key": "together"}
+
+    def submit(_):
+        with TestClient(app) as c:
+            return c.post("/api/v1/batches", json={"prompts": ["sit", "bow"]}, headers=headers)
+
+    with ThreadPoolExecutor(8) as pool:
+        answers = list(pool.map(submit, range(8)))
+    assert sorted(r.status_code for r in answers) == [200] * 7 + [201], [r.text for r in answers]
+    assert len({r.json()["id"] for r in answers}) == 1
+    with services.db.session() as s:
+        assert s.query(Batch).count() == 1
+
+
+def test_batches_and_keys_have_motion_quotas(client, services, auth):
+    services.settings.max_motions_per_batch = 20
+    services.settings.max_active_motions_per_key = 30
+    big = {"prompts": ["a", "b", "c"], "candidates_per_prompt": 8}  # 24 motions
+    r = client.post("/api/v1/batches", json=big, headers=auth)
+    assert r.status_code == 422 and "at most 20 motions" in r.text
+    assert (
+        client.post("/api/v1/batches", json={"propose": 5, "candidates_per_prompt": 5}, headers=auth).status_code == 422
+    )
+    ok = {"prompts": ["a", "b"], "candidates_per_prompt": 8}  # 16
+    assert client.post("/api/v1/batches", json=ok, headers=auth).status_code == 201
+    r = client.post("/api/v1/batches", json=ok, headers=auth)  # 32 > 30 not yet ended
+    assert r.status_code == 429 and "16 motions not yet ended" in r.text
+    batch_id = client.get("/api/v1/batches").json()["items"][0]["id"]
+    client.post(f"/api/v1/batches/{batch_id}/cancel", headers=auth)
+    assert client.post("/api/v1/batches", json=ok, headers=auth).status_code == 201  # cancelled ones do not count
+
+
+HOSTILE = [
+    ('{"prompts": ["\\ud800 lone surrogate"]}', "lone surrogate"),
+    ('{"prompts": ["ok"], "name": "a\\u0000b"}', "NUL"),
+    ('{"prompts": ["ok"], "settings": {"gates": {"reprojection_mean_max_px": NaN}}}', "NaN"),
+    ('{"prompts": ["ok"], "settings": {"gates": {"reprojection_frame_max_px": Infinity}}}', "Infinity"),
+    ('{"prompts": ["ok"], "settings": {"gates": {"reprojection_frame_max_px": 1e999}}}', "Infinity"),
+    ('{"prompts": ["ok"], "settings": {"seed": 123456789012345678901234567890}}', "largest number"),
+    ('{"prompts": ["ok"], "settings": ' + '{"a": ' * 300 + "1" + "}" * 300 + "}", "nested deeper"),
+    ('{"prompts": ["ok"], "settings": {"seed": ' + "9" * 5000 + "}}", ""),
+    ('{"prompts": ["ok"], "settings": {"stages": {"tracking": {"env": {"envs_per_motion": 1e300}}}}}', ""),
+]
+
+
+@pytest.mark.parametrize(("body", "fragment"), HOSTILE)
+def test_hostile_values_are_a_clear_4xx_and_never_reach_a_log(client, auth, services, body, fragment, capfd):
+    marker = "sk-live-MARKER"
+    body = body.replace('"ok"', f'"ok {marker}"')
+    r = client.post("/api/v1/batches", content=body.encode(), headers=auth | {"Content-Type": "application/json"})
+    assert 400 <= r.status_code < 500, r.text
+    assert fragment in r.text
+    logs = capfd.readouterr()
+    assert marker not in logs.out + logs.err
+    with services.db.session() as s:
+        assert s.query(Batch).count() == 0
+
+
+def test_a_chunked_body_over_the_limit_is_a_413(client, auth):
+    def chunks():
+        for _ in range(60):
+            yield b" " * 1000
+
+    r = client.post("/api/v1/batches", content=chunks(), headers=auth | {"Content-Type": "application/json"})
+    assert r.status_code == 413
+
+
+def test_an_unexpected_error_is_a_500_that_tells_and_logs_nothing_of_the_request(services, auth, capfd, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the request said sk-live-MARKER")
+
+    monkeypatch.setattr("services.batches.submit", broken)
+    with TestClient(create_app(services), raise_server_exceptions=False) as c:
+        r = c.post("/api/v1/batches", json={"prompts": ["sk-live-MARKER"]}, headers=auth)
+    assert r.status_code == 500 and r.json() == {"detail": "internal error"}
+    logs = capfd.readouterr()
+    assert "request_failed" in logs.out + logs.err and "MARKER" not in logs.out + logs.err
+
+
+def test_the_dataset_manifest_is_served_from_the_index(client, services):
+    import numpy as np
+
+    from pipeline.motion import Motion
+
+    stand = np.tile([0, 0, 0.27, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4], (5, 1))
+    for i in range(1, 6):
+        services.dataset.write(i, Motion(stand, 50.0), {"prompt": f"p{i}", "metrics": {"tracking": {"x": i}}})
+    services.dataset.refresh_index()
+    for row in (services.dataset.root / "rows").glob("*.json"):
+        row.unlink()  # the manifest must not need them
+    page = client.get("/api/v1/dataset", params={"limit": 2, "cursor": 1}).json()
+    assert [m["motion_id"] for m in page["motions"]] == [2, 3] and page["next_cursor"] == 3
+    assert page["motions"][0]["metrics"] == {"tracking": {"x": 2}}  # nested values come back as they were
+
+
+def test_docs_need_no_network(client):
+    import re
+
+    html = client.get("/docs").text
+    assert not re.findall(r"https?://", html)
+    for asset in re.findall(r'(?:src|href)="(/[^"]+)"', html):
+        assert client.get(asset).status_code == 200, asset

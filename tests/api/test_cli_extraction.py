@@ -24,7 +24,7 @@ def test_data_train_and_extract(tmp_path):
     assert result.exit_code == 0, result.output
     import torch
 
-    config = torch.load(model / "keypoints.pt", weights_only=False)["config"]
+    config = torch.load(model / "keypoints.pt", weights_only=True)["config"]
     assert tuple(config["widths"]) == (16, 32, 64, 128) and config["crop"] == 128  # the CPU recipe's architecture
     assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
     out = tmp_path / "motion.npz"

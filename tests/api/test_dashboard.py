@@ -84,3 +84,27 @@ def test_dashboard_renders_the_funnel_and_matches_the_stats_endpoint(services, l
     if out := os.environ.get("UNIMO_SCREENSHOT_DIR"):
         Path(out).mkdir(parents=True, exist_ok=True)
         shutil.copy(shot, Path(out) / "dashboard.png")
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium is installed by infra/setup.sh dev")
+def test_where_reads_need_a_key_the_dashboard_asks_for_one_and_then_loads(services, live_server, token):
+    from playwright.sync_api import sync_playwright
+
+    if services.db.dialect != "sqlite":
+        pytest.skip("one database is enough for the browser test")
+    seed_batch(services.db, services.artifacts, n=12, name="private batch")
+    services.settings.require_keys_for_reads = True
+    total = httpx.get(f"{live_server}/api/v1/stats", headers={"Authorization": f"Bearer {token}"}).json()["total"]
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page()
+        page.goto(live_server)
+        page.wait_for_selector("#key-form:not([hidden])", timeout=15_000)
+        page.fill("#key-input", token)
+        page.click("#key-form button")
+        page.wait_for_selector("body[data-loaded=true]", timeout=15_000)
+        assert page.locator(".card[data-state=total] .n").inner_text() == str(total)
+        with page.expect_popup() as popup:
+            page.locator("#motions-table a", has_text="video").first.click()
+        assert popup.value.url.startswith("blob:")  # fetched with the key, handed to the browser
+        browser.close()

@@ -53,3 +53,28 @@ def test_kuberay_groups_autoscale_and_offer_the_pinned_resources():
         asked = _asked(resources)
         assert asked and asked <= offered, (asked, offered)
     assert job["spec"]["entrypoint"].startswith("unimo run")
+
+
+def _env(container: dict) -> dict:
+    return {e["name"]: e.get("value", e.get("valueFrom")) for e in container.get("env", [])}
+
+
+def test_every_ray_process_and_driver_runs_with_the_clusters_token():
+    """Ray's ports listen on every interface: token authentication is what keeps strangers from running code."""
+    cluster = yaml.safe_load((INFRA / "k8s" / "raycluster.yaml").read_text())["spec"]
+    pods = [cluster["headGroupSpec"]] + cluster["workerGroupSpecs"]
+    deployment = next(yaml.safe_load_all((INFRA / "k8s" / "control-plane.yaml").read_text()))
+    job = yaml.safe_load((INFRA / "k8s" / "rayjob.yaml").read_text())["spec"]
+    containers = [c for pod in pods for c in pod["template"]["spec"]["containers"]]
+    containers += (
+        deployment["spec"]["template"]["spec"]["containers"] + job["submitterPodTemplate"]["spec"]["containers"]
+    )
+    for container in containers:
+        env = _env(container)
+        assert env["RAY_AUTH_MODE"] == "token", container["name"]
+        assert env["RAY_AUTH_TOKEN"] == {"secretKeyRef": {"name": "unimo-ray-token", "key": "token"}}
+    compose = yaml.safe_load((INFRA / "docker-compose.yml").read_text())["services"]
+    for name in ("ray-head", "ray-cpu", "ray-gpu", "api"):
+        assert compose[name]["environment"]["RAY_AUTH_MODE"] == "token"
+        assert compose[name]["environment"]["RAY_AUTH_TOKEN"].startswith("${UNIMO_RAY_TOKEN:?")
+    assert compose["api"]["ports"] == ["127.0.0.1:8000:8000"] and "ports" not in compose["ray-head"]

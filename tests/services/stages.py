@@ -7,6 +7,7 @@ import json
 import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydantic import ConfigDict
@@ -30,13 +31,27 @@ class Knobs:
     sleep: float = 0.0
     always_fail: tuple[str, ...] = ()
     kill_first_attempt: tuple[str, ...] = ()
+    heartbeat_dir: str = ""  # while it sleeps, a try touches {dir}/{stage}-{motion}-{attempt} every 0.1 s
+
+
+def _sleep(ctx: StageContext) -> None:
+    """Sleep as the knobs say, leaving a heartbeat file that shows the try is still running."""
+    s: Knobs = ctx.settings
+    if not s.heartbeat_dir:
+        time.sleep(s.sleep)
+        return
+    beat = Path(s.heartbeat_dir) / f"{ctx.stage}-{ctx.motion_id}-{ctx.attempt}"
+    end = time.monotonic() + s.sleep
+    while time.monotonic() < end:
+        beat.touch()
+        time.sleep(0.1)
 
 
 def make(ctx: StageContext) -> StageResult:
     """Writes a tiny motion; may sleep, fail on chosen prompts, or die on its first attempt."""
     s: Knobs = ctx.settings
     prompt = ctx.proposal.text
-    time.sleep(s.sleep)
+    _sleep(ctx)
     if prompt in s.always_fail:
         raise RuntimeError(f"cannot make {prompt!r}")
     if prompt in s.kill_first_attempt and ctx.attempt == 1:
@@ -56,7 +71,7 @@ def check(ctx: StageContext) -> StageResult:
     store = ArtifactStore(ctx.artifacts_url)
     if not store.exists(ctx.inputs[Artifact.MOTION]):
         raise FileNotFoundError(ctx.inputs[Artifact.MOTION])
-    time.sleep(ctx.settings.sleep)
+    _sleep(ctx)
     if "reject" in ctx.proposal.text:
         return StageResult(passed=False, metrics={"score": 0.1}, reason="score 0.10 < 0.85")
     return StageResult(metrics={"score": 0.9})
@@ -71,7 +86,7 @@ class Track:
 
     def __call__(self, ctx: StageContext) -> StageResult:
         self.served += 1
-        time.sleep(ctx.settings.sleep)
+        _sleep(ctx)
         store = ArtifactStore(ctx.artifacts_url)
         key = f"{ctx.output_prefix}/report.json"
         store.put_bytes(key, json.dumps({"served": self.served}).encode())
@@ -117,4 +132,12 @@ def echo(ctx: StageContext) -> StageResult:
             "robot": ctx.robot,
             "seed": ctx.seed,
         }
+    )
+
+
+def odd_metrics(ctx: StageContext) -> StageResult:
+    """A gate whose scores a database would refuse as they are: inf and NaN, NUL and a lone surrogate."""
+    return StageResult(
+        metrics={"reprojection_max_px": float("inf"), "score": float("nan"), "ok": 1.5, "note": "a\x00b\ud800c"},
+        reason="passed with odd numbers \x00",
     )

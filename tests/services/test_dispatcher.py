@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pyarrow.parquet as pq
 import pytest
 from sqlalchemy import func, select
@@ -207,3 +209,123 @@ def test_a_stage_gets_the_prompt_as_written_and_only_what_it_needs(db, ray_local
     with db.session() as s:
         echoed = s.scalar(select(StageRun).where(StageRun.batch_id == batch.id, StageRun.stage == "tracking")).metrics
     assert echoed == {**written, "text": "moonwalk", "inputs": ["motion"], "robot": "go2", "seed": 0}
+
+
+def _beating(folder) -> dict[str, float]:
+    return {p.name: p.stat().st_mtime for p in folder.iterdir()}
+
+
+def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp_path):
+    from dataclasses import replace
+
+    beats = tmp_path / "beats"
+    beats.mkdir()
+    specs = [replace(SPECS[0], max_duration_s=4.0), *SPECS[1:]]  # a worker's start takes a second or two
+    batch_id = _submit(db, ["forever 1", "forever 2"], {"generating": {"sleep": 600, "heartbeat_dir": str(beats)}})
+    dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=2), acceptor=DatasetAcceptor(*stores))
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
+        assert [m.state for m in motions] == ["failed", "failed"]
+        assert all("ran longer than its 4 s limit" in m.reason for m in motions)
+    before = _beating(beats)
+    time.sleep(1.0)
+    assert len(before) == 4 and _beating(beats) == before  # every try's process was stopped, not left running
+
+
+@pytest.mark.parametrize("stage", ["generating", "tracking"], ids=["task", "actor"])
+def test_cancel_stops_the_running_work_of_a_batch(db, ray_local, stores, tmp_path, stage):
+    beats = tmp_path / "beats"
+    beats.mkdir()
+    batch_id = _submit(db, ["long 1", "long 2"], {stage: {"sleep": 600, "heartbeat_dir": str(beats)}})
+    dispatcher = _dispatcher(db, stores)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(beats.iterdir())) < 2 and time.monotonic() < deadline:
+            dispatcher.step()
+        with db.session() as s:
+            records.cancel_batch(s, batch_id)
+        assert dispatcher.run(batch_id, timeout_s=30) and not dispatcher.in_flight
+        time.sleep(1.0)  # let a killed process's last touch land
+        before = _beating(beats)
+        time.sleep(1.0)
+        assert len(before) == 2 and _beating(beats) == before
+        if stage == "tracking":  # the actor that held the cancelled work was restarted and serves new tries
+            other = _submit(db, ["after"])
+            assert dispatcher.run(other, timeout_s=60)
+            with db.session() as s:
+                track = s.scalar(
+                    select(StageRun).where(
+                        StageRun.batch_id == other, StageRun.stage == "tracking", StageRun.state == "succeeded"
+                    )
+                )
+                assert track.metrics["served_by_actor"] == 1  # a fresh actor (a try sent while it restarted retries)
+    finally:
+        dispatcher.stop()
+
+
+def test_batches_take_turns_for_free_slots(db, ray_local, stores):
+    big = _submit(db, [f"big {i}" for i in range(10)], {"generating": {"sleep": 0.3}})
+    small = _submit(db, ["small 1", "small 2"], {"generating": {"sleep": 0.3}})
+    dispatcher = Dispatcher(db, SPECS[:1], stores[0], _settings(max_in_flight=2))
+    try:
+        assert dispatcher.run(small, timeout_s=60)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        starts = s.execute(
+            select(StageRun.batch_id, StageRun.started_at)
+            .where(StageRun.started_at.is_not(None))
+            .order_by(StageRun.started_at, StageRun.id)
+        ).all()
+    first_four = [batch for batch, _ in starts[:4]]
+    assert first_four.count(small) == 2, first_four  # not after all ten of the big batch
+    assert big in first_four
+
+
+def test_scores_a_database_would_refuse_are_stored_as_null_and_flagged(db, ray_local, stores):
+    from workers.contract import StageSpec
+
+    batch_id = _submit(db, ["odd"])
+    specs = [SPECS[0], StageSpec("extracting", stages.odd_metrics, stages.Knobs, num_cpus=0.5), SPECS[2]]
+    dispatcher = Dispatcher(db, specs, stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
+    try:
+        assert dispatcher.run(batch_id, timeout_s=60)
+    finally:
+        dispatcher.stop()
+    assert len(_assert_consistent(db, stores[1], batch_id)) == 1
+    with db.session() as s:
+        run = s.scalar(select(StageRun).where(StageRun.stage == "extracting"))
+    assert run.metrics == {
+        "reprojection_max_px": None, "score": None, "ok": 1.5, "note": "ab?c",
+        "nonfinite": ["reprojection_max_px", "score"],
+    }  # fmt: skip
+
+
+def test_a_result_the_database_refuses_fails_that_try_and_the_queue_moves_on(db, ray_local, stores, monkeypatch):
+    from sqlalchemy.exc import DataError
+
+    real = records.record_success
+    refused: list[int] = []
+
+    def refuse_once(session, pipeline, run_id, *args, **kwargs):
+        run = session.get(StageRun, run_id)
+        if run.stage == "extracting" and not refused:
+            refused.append(run_id)
+            raise DataError("INSERT ...", {}, ValueError("the value the database refused: secret-ish"))
+        return real(session, pipeline, run_id, *args, **kwargs)
+
+    monkeypatch.setattr(records, "record_success", refuse_once)
+    batch_id = _submit(db, ["a", "b", "c"])
+    dispatcher = _dispatcher(db, stores)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    assert len(_assert_consistent(db, stores[1], batch_id)) == 3  # the refused try was retried
+    with db.session() as s:
+        failed = s.get(StageRun, refused[0])
+    assert failed.state == "failed" and failed.error == "the record refused this try's result (DataError)"

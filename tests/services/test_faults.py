@@ -9,9 +9,12 @@ import time
 from dataclasses import replace
 
 import pytest
-from sqlalchemy import create_engine, text
+from sqlalchemy import create_engine, select, text
 
+from services import records
+from services.acceptance import DatasetAcceptor
 from services.dispatcher import Dispatcher
+from services.models import Motion, StageRun
 from tests.services.test_dispatcher import SPECS, _assert_consistent, _dispatcher, _settings, _submit
 
 
@@ -118,3 +121,63 @@ def test_a_corrupt_artifact_is_rejected_by_the_stage_that_reads_it(db, ray_local
         for motion in s.query(Motion).filter_by(batch_id=batch_id):
             assert motion.state == "rejected" and motion.end_stage == "screening"
             assert "unreadable video" in motion.reason
+
+
+class _Crash(BaseException):
+    """The dispatcher's process dies here (BaseException: nothing in the dispatcher catches it)."""
+
+
+class _CrashesAfterTheDatasetWrite(DatasetAcceptor):
+    """Writes the entry, then dies before the acceptance commits: the worst instant, forced, once."""
+
+    def __call__(self, *args, **kwargs):
+        super().__call__(*args, **kwargs)
+        raise _Crash
+
+
+def _die_between_write_and_commit(db, stores, batch_id) -> None:
+    doomed = Dispatcher(db, SPECS, stores[0], _settings(lease_s=1.0), acceptor=_CrashesAfterTheDatasetWrite(*stores))
+    with pytest.raises(_Crash):
+        doomed.run(batch_id, timeout_s=120)
+    doomed.stop(release=False)  # nothing more of it runs; its lease on the try stays until it expires
+    with db.session() as s:
+        assert s.scalar(select(Motion.state).where(Motion.batch_id == batch_id)) == "tracking"
+    assert len(stores[1].motion_ids()) == 1  # the dataset holds a motion the record has not accepted
+
+
+@pytest.mark.parametrize("then", ["accepted by a later try", "cancelled"])
+def test_a_crash_between_the_dataset_write_and_the_commit_leaves_the_dataset_true_to_the_record(
+    db, ray_local, stores, then
+):
+    batch_id = _submit(db, ["only one"])
+    _die_between_write_and_commit(db, stores, batch_id)
+    if then == "cancelled":
+        with db.session() as s:
+            records.cancel_batch(s, batch_id)
+    dispatcher = _dispatcher(db, stores)  # a restart: it reconciles the dataset with the record first
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    accepted = _assert_consistent(db, stores[1], batch_id)
+    if then == "cancelled":
+        assert accepted == set() and stores[1].motion_ids() == []
+        return
+    (motion_id,) = accepted
+    with db.session() as s:
+        run = s.scalar(select(StageRun).where(StageRun.stage == "tracking", StageRun.state == "succeeded"))
+    row = next(r for r in stores[1].rows() if r["motion_id"] == motion_id)
+    assert row["run_id"] == run.id and run.attempt == 2  # written by the try that was recorded, not the dead one
+    assert row["metrics"]["tracking"] == run.metrics
+
+
+def test_an_expired_last_stage_try_takes_its_unrecorded_dataset_entry_with_it(db, ray_local, stores):
+    batch_id = _submit(db, ["only one"])
+    _die_between_write_and_commit(db, stores, batch_id)
+    time.sleep(1.5)  # the dead dispatcher's lease runs out
+    survivor = _dispatcher(db, stores)
+    try:
+        assert survivor.reconcile() == 1  # the reconciler alone, as a dispatcher that was running all along
+        assert stores[1].motion_ids() == []
+    finally:
+        survivor.stop()

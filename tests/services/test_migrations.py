@@ -51,3 +51,16 @@ def test_upgrading_scrubs_secrets_from_stored_batch_settings(empty_url):
         "stages": {"screening": {"vlm": {"base_url": "http://vlm", "model": "m"}}},
         "gates": {},
     }
+
+
+def test_the_migrations_build_exactly_the_schema_of_the_models(empty_url):
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    from services.models import Base
+
+    migrate(empty_url)
+    engine = create_engine(empty_url)
+    with engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
+    engine.dispose()

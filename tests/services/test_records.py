@@ -121,7 +121,7 @@ def test_expired_leases_are_requeued_and_the_old_owner_cannot_record(db):
         (run,) = records.claim_runs(s, "dead", 1, lease_s=30)
     with db.session() as s:
         later = utcnow() + timedelta(seconds=31)
-        assert records.expire_leases(s, PIPELINE, 3, 0.0, 0.0, now=later) == 1
+        assert records.expire_leases(s, PIPELINE, 3, 0.0, 0.0, now=later) == [(run.motion_id, run.stage)]
     with db.session() as s:
         assert records.record_success(s, PIPELINE, run.id, "dead", True, {}, {}, None, "w") is None
         retry = s.scalar(select(StageRun).where(StageRun.attempt == 2))

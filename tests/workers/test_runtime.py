@@ -50,3 +50,48 @@ def test_a_gpu_stage_pool_spreads_its_actors_over_the_hosts_gpus(num_gpus, actor
         runner.shutdown()
         ray.shutdown()
         cluster.shutdown()
+
+
+OWNER = """
+import sys
+from pathlib import Path
+import ray
+from workers import runtime
+runtime.connect(num_cpus=1, token_path=Path(sys.argv[1]))
+print(ray.get_runtime_context().gcs_address, flush=True)
+print(ray.get(ray.remote(lambda: "ran").remote()), flush=True)
+sys.stdin.readline()  # until the test is done
+ray.shutdown()
+"""
+INTRUDER = """
+import sys, ray
+ray.init(address=sys.argv[1], log_to_driver=False)
+print("INTRUDER RAN", ray.get(ray.remote(lambda: 1).remote()))
+"""
+
+
+@pytest.mark.slow
+def test_the_embedded_ray_runs_nothing_for_a_caller_without_its_token(tmp_path):
+    """Ray listens on every interface (2.61 cannot bind loopback): the embedded instance requires its token."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")} | {"PYTHONPATH": os.getcwd()}
+    token = tmp_path / "ray_auth_token"
+    owner = subprocess.Popen(
+        [sys.executable, "-c", OWNER, str(token)], env=env, text=True,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        address, ran = owner.stdout.readline().strip(), owner.stdout.readline().strip()
+        assert ran == "ran" and address
+        assert oct(token.stat().st_mode & 0o777) == "0o600"
+        for guess in ({}, {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": "0" * 64}):  # no token, a wrong one
+            intruder = subprocess.run(
+                [sys.executable, "-c", INTRUDER, address], env=env | guess | {"HOME": str(tmp_path)},
+                capture_output=True, text=True, timeout=120,
+            )  # fmt: skip
+            assert intruder.returncode != 0 and "INTRUDER RAN" not in intruder.stdout
+            assert "AuthenticationError" in intruder.stderr
+    finally:
+        owner.communicate("\n", timeout=60)  # the owner shuts its Ray down

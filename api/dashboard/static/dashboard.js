@@ -15,10 +15,40 @@ function el(tag, attrs = {}, ...children) {
 }
 const pct = (x) => (x === null || x === undefined ? "—" : (100 * x).toFixed(1) + " %");
 
+// Where reads need an API key (UNIMO_REQUIRE_KEYS_FOR_READS), the page asks for one and keeps it for this tab.
+let apiKey = sessionStorage.getItem("unimo-api-key") || "";
+const authHeaders = () => (apiKey ? { Authorization: `Bearer ${apiKey}` } : {});
+
+function askForKey() {
+  document.getElementById("key-form").hidden = false;
+  document.getElementById("key-input").focus();
+}
+
+document.getElementById("key-form").addEventListener("submit", (event) => {
+  event.preventDefault();
+  apiKey = document.getElementById("key-input").value.trim();
+  sessionStorage.setItem("unimo-api-key", apiKey);
+  document.getElementById("key-form").hidden = true;
+  refresh();
+});
+
 async function getJSON(path) {
-  const res = await fetch(API + path, { headers: { Accept: "application/json" } });
+  const res = await fetch(API + path, { headers: { Accept: "application/json", ...authHeaders() } });
+  if (res.status === 401) {
+    askForKey();
+    throw new Error("an API key is needed to read");
+  }
   if (!res.ok) throw new Error(`${path}: ${res.status}`);
   return res.json();
+}
+
+// A download link cannot carry a header: with a key, the file is fetched and handed to the browser.
+async function download(event) {
+  if (!apiKey) return;
+  event.preventDefault();
+  const res = await fetch(event.currentTarget.href, { headers: authHeaders() });
+  if (res.status === 401) return askForKey();
+  window.open(URL.createObjectURL(await res.blob()), "_blank");
 }
 
 function drawCards(stats) {
@@ -102,7 +132,13 @@ function drawMotions(page) {
   body.replaceChildren(...page.items.map((m) => el("tr", { "data-motion": m.id },
     el("td", {}, m.id), el("td", { class: "prompt" }, m.prompt), el("td", { class: `state-${m.state}` }, m.state),
     el("td", { class: "prompt" }, m.reason || ""),
-    el("td", {}, m.video ? el("a", { href: m.video, target: "_blank" }, "video") : "—"))));
+    el("td", {}, m.video ? videoLink(m.video) : "—"))));
+}
+
+function videoLink(href) {
+  const link = el("a", { href, target: "_blank" }, "video");
+  link.addEventListener("click", download);
+  return link;
 }
 
 async function refresh() {

@@ -66,7 +66,7 @@ def test_training_lowers_the_loss_and_checkpoints_round_trip(dataset_dir, tmp_pa
     pixels, conf = detector.detect_crops(data.images[:3])
     assert pixels.shape == (3, 20, 2) and conf.shape == (3, 20)
     again = train(data, tmp_path, TrainSettings(steps=40, batch=16), config)  # resumes: nothing left to do
-    assert torch.load(again, weights_only=False)["step"] == 40
+    assert torch.load(again, weights_only=True)["step"] == 40
 
 
 def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp_path):
@@ -101,3 +101,24 @@ def test_the_built_in_model_finds_the_landmarks_of_a_render(go2):
     confident = confidence > 0.5
     assert confident.mean() > 0.8
     assert np.median(error[confident]) < 3.0, f"median error {np.median(error[confident]):.1f} px"
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))  # unpickling this would create the marker file
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_before_it_runs(tmp_path):
+    import pickle
+
+    from pipeline.extraction.keypoints import KeypointDetector
+
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "unimo.keypoint-model/1", "config": _Payload(marker)}, evil)
+    with pytest.raises(pickle.UnpicklingError):
+        KeypointDetector(evil)
+    assert not marker.exists()

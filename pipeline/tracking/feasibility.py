@@ -1,0 +1,153 @@
+"""Before any training: is the reference something this robot can do at all?
+
+Checks on the reference itself (50 Hz), each a physical law or a limit of the robot's description:
+
+- joint speeds within the motors' limits (``motors.joint_velocity``);
+- feet not through the floor;
+- a foot on the floor does not slide along it (skating);
+- when all four feet are off the floor the body falls as gravity says (no hovering), and it rises no higher
+  than the robot can jump (``motors.max_jump_height_m``).
+
+A reference that fails is rejected with the reason, without spending a GPU-second on it; one that passes
+still has to be tracked by a policy to be accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from pydantic import ConfigDict
+
+from pipeline.gates.decision import GateDecision
+from pipeline.motion import Motion
+from pipeline.motion.velocity import joint_velocity
+from pipeline.robot.kinematics import ForwardKinematics
+from pipeline.robot.model import Robot
+
+GRAVITY = 9.81  # m/s²
+
+
+@dataclass(frozen=True)
+class FeasibilityLimits:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    joint_speed_margin: float = 1.0  # share of the motors' speed limit a reference may use
+    contact_height_m: float = 0.02  # a foot this close to its standing height is on the floor
+    floor_penetration_m: float = 0.03  # deeper under its standing height: through the floor
+    skate_speed_m_s: float = 0.3  # a foot on the floor moving faster than this is sliding ...
+    skate_min_s: float = 0.2  # ... if it keeps doing so for this long
+    min_flight_s: float = 0.1  # all feet off the floor this long is a flight phase
+    ballistic_tolerance_m_s2: float = 3.0  # a flight's mean vertical acceleration may differ from -g by this
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of every run of True."""
+    edges = np.diff(np.concatenate([[0], flags.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def check_reference(robot: Robot, motion: Motion, limits: FeasibilityLimits = FeasibilityLimits()) -> GateDecision:
+    """Every check, on ``motion`` at its own rate; the first failures give the reason, all scores are kept."""
+    d, fps = robot.description, motion.fps
+    states = torch.as_tensor(motion.states, dtype=torch.float64)
+    fk = ForwardKinematics(robot, dtype=torch.float64)
+    feet = fk.feet(states).numpy()  # (T, 4, 3)
+    stand_z = float(fk.feet(torch.as_tensor(robot.default_state()))[:, 2].mean())
+    checks = [
+        _joint_speeds(robot, motion, limits),
+        _floor(feet, stand_z, limits, fps),
+        _skating(feet, stand_z, limits, fps, [f.name for f in d.feet]),
+        _flight(feet, motion.states[:, 2], stand_z, float(robot.default_state()[2]), robot, limits, fps),
+    ]
+    return GateDecision.combine(checks)
+
+
+def _joint_speeds(robot: Robot, motion: Motion, limits: FeasibilityLimits) -> GateDecision:
+    speed = np.abs(joint_velocity(motion))  # (T, J) rad/s
+    allowed = np.asarray(robot.description.motors.velocity_limits) * limits.joint_speed_margin
+    share = speed / allowed
+    frame, joint = np.unravel_index(int(np.argmax(share)), share.shape)
+    scores = {"max_joint_speed_share": float(share.max())}
+    if share.max() > 1.0:
+        name = robot.description.joints[joint]
+        return GateDecision(
+            False, scores,
+            f"infeasible: {name} moves at {speed[frame, joint]:.1f} rad/s at {frame / motion.fps:.2f} s, beyond its "
+            f"motor's {allowed[joint]:.1f} rad/s",
+        )  # fmt: skip
+    return GateDecision(True, scores)
+
+
+def _floor(feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: float) -> GateDecision:
+    depth = float(stand_z - feet[..., 2].min())
+    scores = {"max_foot_depth_m": depth}
+    if depth > limits.floor_penetration_m:
+        frame = int(np.argmin(feet[..., 2].min(axis=1)))
+        return GateDecision(
+            False, scores, f"infeasible: a foot goes {100 * depth:.0f} cm into the floor at {frame / fps:.2f} s"
+        )
+    return GateDecision(True, scores)
+
+
+def _skating(
+    feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: float, names: list[str]
+) -> GateDecision:
+    on_floor = feet[..., 2] <= stand_z + limits.contact_height_m  # (T, 4)
+    speed = np.zeros(on_floor.shape)
+    speed[1:] = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * fps
+    sliding = on_floor & np.concatenate([on_floor[:1], on_floor[:-1]]) & (speed > limits.skate_speed_m_s)
+    need = max(1, round(limits.skate_min_s * fps))
+    worst = (0.0, 0, 0, 0)  # seconds, foot, start, end
+    for foot in range(feet.shape[1]):
+        for start, end in _runs(sliding[:, foot]):
+            if (end - start) / fps > worst[0]:
+                worst = ((end - start) / fps, foot, start, end)
+    seconds, foot, start, end = worst
+    scores = {"max_slide_s": seconds}
+    if end - start >= need:
+        mean = float(speed[start:end, foot].mean())
+        return GateDecision(
+            False, scores,
+            f"infeasible: {names[foot]} slides along the floor at {mean:.2f} m/s for {seconds:.2f} s from "
+            f"{start / fps:.2f} s (skating)",
+        )  # fmt: skip
+    return GateDecision(True, scores)
+
+
+def _flight(
+    feet: np.ndarray,
+    root_z: np.ndarray,
+    stand_z: float,
+    stand_height: float,
+    robot: Robot,
+    limits: FeasibilityLimits,
+    fps: float,
+) -> GateDecision:
+    airborne = (feet[..., 2] > stand_z + limits.contact_height_m).all(axis=1)
+    need = max(3, round(limits.min_flight_s * fps))
+    accel = np.zeros_like(root_z)
+    accel[1:-1] = (root_z[2:] - 2 * root_z[1:-1] + root_z[:-2]) * fps**2
+    rise = float(root_z.max() - stand_height)
+    scores = {"max_rise_m": rise, "flight_s": float(airborne.sum() / fps)}
+    ceiling = robot.description.motors.max_jump_height_m
+    for start, end in _runs(airborne):
+        if end - start < need:
+            continue
+        inner = accel[start + 1 : end - 1]
+        mean = float(inner.mean()) if inner.size else -GRAVITY
+        if abs(mean + GRAVITY) > limits.ballistic_tolerance_m_s2:
+            return GateDecision(
+                False, {**scores, "flight_accel_m_s2": mean},
+                f"infeasible: all feet leave the floor for {(end - start) / fps:.2f} s from {start / fps:.2f} s while "
+                f"the body does not fall freely (vertical acceleration {mean:.1f} m/s², gravity is {-GRAVITY:.1f})",
+            )  # fmt: skip
+        height = float(root_z[start:end].max() - stand_height)
+        if height > ceiling:
+            return GateDecision(
+                False, {**scores, "jump_m": height},
+                f"infeasible: a jump {100 * height:.0f} cm high at {start / fps:.2f} s; this robot jumps at most "
+                f"{100 * ceiling:.0f} cm",
+            )  # fmt: skip
+    return GateDecision(True, scores)
