@@ -6,9 +6,10 @@
 
 `throughput` steps the same PD model and world count (a) raw, mujoco_warp's step × decimation as one
 warp graph, standing and with random PD targets, and (b) through TrackingEnv (observations, rewards,
-terminations, resets), with random actions; env steps are policy steps × envs. `train` packs the
-AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) and choreographed clips on
-one device and trains one policy each until steady success, the iteration cap or the time budget.
+terminations, resets), with random actions; env steps are policy steps × envs. `train` is the tracking
+gate on the AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) and four
+choreographed clips packed on one device: the infeasible set's decisions, standing still judged on each
+clip, then one policy each trained to criterion (accepted, plateaued or the budget), resumable with --state.
 """
 
 from __future__ import annotations
@@ -27,14 +28,17 @@ from torch.utils._python_dispatch import TorchDispatchMode
 import pipeline  # noqa: F401
 from pipeline.generation.choreography import Choreographer
 from pipeline.motion.formats.ai4animation import read_ai4animation
+from pipeline.motion.infeasible import infeasible_set
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.robot.model import load_robot
 from pipeline.tracking.config import EnvConfig, TrainConfig
+from pipeline.tracking.criteria import TrackingCriteria, judge
 from pipeline.tracking.env import TrackingEnv
+from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingTrainer
 
 MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
-CHOREOGRAPHED = ["sit down, then wave your left paw", "turn around", "dance", "bow"]
+CHOREOGRAPHED = ["sit down", "bow", "turn around", "walk forward"]
 
 
 def header(device: str) -> str:
@@ -196,52 +200,67 @@ def throughput(args) -> dict:
     return out
 
 
-def train(args) -> dict:
-    robot = load_robot("go2")
+def gate_motions(robot) -> list:
     mocap = [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"]
     motions = [replace(read_ai4animation(p), name=f"mocap:{p.stem}") for p in mocap]
     choreographer = Choreographer(robot)
     for text in CHOREOGRAPHED:
-        c = choreographer(parse_prompt(text), seed=0).motion
-        motions.append(replace(c, name=f"sim:{text}"))
-    motions = motions[: args.motions]
-    trainer = TrackingTrainer(
-        robot,
-        motions,
-        EnvConfig(
-            envs_per_motion=args.envs_per_motion,
-            cuda_graph=args.cuda_graph,
-            compile=args.compile,
-            solver_iterations=args.solver_iterations,
-            solver_ls_iterations=args.solver_ls_iterations,
-        ),
-        TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=60 * args.minutes),
-        device=args.device,
-        log_dir=args.log_dir,
-    )
+        motions.append(replace(choreographer(parse_prompt(text), seed=0).motion, name=f"sim:{text}"))
+    return motions
+
+
+def train(args) -> dict:
+    """The tracking gate on the six mocap clips and four choreographed ones: the infeasible set's decisions,
+    standing still judged on every clip, then training to criterion (resumable across calls with --state)."""
+    robot = load_robot("go2")
+    criteria = TrackingCriteria()
+    wave = Choreographer(robot)(parse_prompt("wave your left paw"), seed=0).motion
+    infeasible = [{"motion": m.name, "reason": check_reference(robot, m).reason} for m in infeasible_set(robot, wave)]
+    for row in infeasible:
+        print(f"infeasible {row['motion']:10s} {'rejected' if row['reason'] else 'ACCEPTED'}: {row['reason']}")
+    motions = gate_motions(robot)[: args.motions]
+    env = EnvConfig(
+        envs_per_motion=args.envs_per_motion, cuda_graph=args.cuda_graph, compile=args.compile,
+        solver_iterations=args.solver_iterations, solver_ls_iterations=args.solver_ls_iterations,
+    )  # fmt: skip
+    budget = 60 * args.minutes
+    train_config = TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=budget)
+    trainer = TrackingTrainer(robot, motions, env, train_config, args.device, args.log_dir, criteria=criteria)
+    standing = []
+    for m, errors, path in zip(motions, trainer.standing, trainer.env.ref.path_length, strict=True):
+        verdict = judge([dict(errors, completed=1.0)], criteria, path, errors)
+        standing.append({"motion": m.name, "accepted": verdict.accepted, "reason": verdict.reason, **errors})
+        print(f"standing still on {m.name:34s} {'ACCEPTED' if verdict.accepted else 'rejected'} {verdict.reason[:90]}")
     start = time.perf_counter()
 
     def report(it, total, results):
         if it % 25 == 0:
-            line = " ".join(f"{r.mean_reward[-1]:.3f}{'*' if r.success else ''}" for r in results)
-            print(f"it {it} {time.perf_counter() - start:6.0f} s  reward/step {line}", flush=True)
+            line = " ".join(
+                f"{(r.curve[-1]['score'] if r.curve else 0):.2f}{'*' if r.accepted else ''}" for r in results
+            )
+            print(f"it {it} {time.perf_counter() - start:6.0f} s  score {line}", flush=True)
 
-    results = trainer.train(report)
+    results = trainer.train(report, checkpoint=args.state)
     rows = []
     for r in results:
-        rows.append({"motion": r.name, "success": r.success, "iterations": r.iterations, "gpu_minutes": r.seconds / 60,
-                     **r.evaluation.metrics()})  # fmt: skip
-    print(f"{'motion':44s} {'ok':>3s} {'iters':>6s} {'MPJPE°':>7s} {'MBPEmm':>7s} {'MRPEcm':>7s} {'MROE°':>6s}")
+        first_pass = next((c["seconds"] / 60 for c in r.curve if c["accepted"]), None)
+        rows.append({
+            "motion": r.name, "accepted": r.accepted, "stop": r.stop or "running", "iterations": r.iterations,
+            "minutes": r.seconds / 60, "minutes_to_first_pass": first_pass, **r.evaluation.summary(),
+            "reason": r.reason, "curve": r.curve,
+        })  # fmt: skip
+    print(f"{'motion':36s} {'ok':>3s} {'stop':>9s} {'iters':>6s} {'min':>5s} {'MPJPE°':>7s} {'MBPEmm':>7s} "
+          f"{'MRPEcm':>7s} {'MROE°':>6s}  reason")  # fmt: skip
     for row in rows:
+        ok = "yes" if row["accepted"] else "no"
         print(
-            f"{row['motion'][:44]:44s} {'yes' if row['success'] else 'no':>3s} {row['iterations']:6d} "
-            f"{row['mpjpe_deg']:7.2f} {row['mbpe_mm']:7.1f} {row['mrpe_cm']:7.2f} {row['mroe_deg']:6.2f}"
+            f"{row['motion'][:36]:36s} {ok:>3s} {row['stop']:>9s} {row['iterations']:6d} {row['minutes']:5.1f} "
+            f"{row['mpjpe_deg']:7.2f} {row['mbpe_mm']:7.1f} {row['mrpe_cm']:7.2f} {row['mroe_deg']:6.2f}  "
+            f"{row['reason'][:80]}"
         )
-    print(
-        f"{len(motions)} motions × {args.envs_per_motion} envs on one device, "
-        f"{(time.perf_counter() - start) / 60:.1f} min"
-    )
-    return {"rows": rows}
+    minutes = (time.perf_counter() - start) / 60
+    print(f"{len(motions)} motions × {args.envs_per_motion} envs on one device, {minutes:.1f} min")
+    return {"infeasible": infeasible, "standing": standing, "rows": rows}
 
 
 def main() -> None:
@@ -250,8 +269,9 @@ def main() -> None:
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--envs-per-motion", type=int, default=1024)
-    parser.add_argument("--motions", type=int, default=8)
+    parser.add_argument("--envs-per-motion", type=int, default=4096)
+    parser.add_argument("--motions", type=int, default=10)
+    parser.add_argument("--state", type=Path, help="train: resume from and checkpoint to this file")
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--eval-interval", type=int, default=50)
     parser.add_argument("--minutes", type=float, default=8.0)

@@ -17,6 +17,7 @@ from typing import Any
 from pipeline.devices import resolve_device
 from pipeline.motion.formats.native import read_native
 from pipeline.tracking.config import TrackingSettings
+from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingResult, TrackingTrainer
 from workers.contract import Artifact, StageContext, StageResult
 from workers.stage_io import StageIO
@@ -43,9 +44,9 @@ class _Job:
         return self.ctx.settings
 
     def packs_with(self, other: _Job) -> bool:
-        """Tries trained together share every setting, the robot and the seed."""
+        """Tries trained together share every setting, the gate's criteria, the robot and the seed."""
         a, b = self.ctx, other.ctx
-        return (a.settings, a.robot, a.seed) == (b.settings, b.robot, b.seed)
+        return (a.settings, a.gates.tracking, a.robot, a.seed) == (b.settings, b.gates.tracking, b.robot, b.seed)
 
 
 class Track:
@@ -60,6 +61,11 @@ class Track:
         try:
             motion = read_native(io_.fetch(Artifact.MOTION))
             motion = replace(motion, name=f"m{ctx.motion_id:08d}")
+            feasible = check_reference(io_.robot, motion, ctx.gates.feasibility)
+            if not feasible.passed:  # no policy can perform it: no GPU-second is spent on it
+                return StageResult(
+                    passed=False, metrics={**feasible.scores, "stop": "infeasible"}, reason=feasible.reason
+                )
             job = _Job(ctx, io_, motion)
             pack = job.settings.pack
             deadline = time.monotonic() + job.settings.pack_wait_s
@@ -99,7 +105,9 @@ class Track:
         device = resolve_device(s.device)
         robot = batch[0].io.robot
         log_dir = batch[0].io.scratch / "runs"
-        trainer = TrackingTrainer(robot, [j.motion for j in batch], s.env, s.train, device, log_dir, batch[0].ctx.seed)
+        first = batch[0].ctx
+        motions = [j.motion for j in batch]
+        trainer = TrackingTrainer(robot, motions, s.env, s.train, device, log_dir, first.seed, first.gates.tracking)
         results = trainer.train()
         self.batches += 1
         for job, result in zip(batch, results, strict=True):
@@ -110,16 +118,7 @@ class Track:
         run: Path = result.checkpoint.parent
         for filename, name in _POLICY_FILES.items():
             job.io.publish(name, run / filename)
-        e = result.evaluation
-        metrics = {
-            **e.metrics(), "iterations": result.iterations, "train_seconds": result.seconds, "packed": packed,
-            "device": device,
-        }  # fmt: skip
-        if result.success:
+        metrics = {**result.metrics(), "packed": packed, "device": device}
+        if result.accepted:
             return StageResult(outputs=job.io.outputs, metrics=metrics)
-        length = job.motion.num_frames - 1
-        reason = (
-            f"the tracking policy fell after {e.steps} of {length} steps ({result.iterations} iterations; "
-            f"MPJPE {e.mpjpe_deg:.1f}°)"
-        )
-        return StageResult(passed=False, outputs=job.io.outputs, metrics=metrics, reason=reason)
+        return StageResult(passed=False, outputs=job.io.outputs, metrics=metrics, reason=result.reason)

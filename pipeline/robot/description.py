@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pydantic
 import yaml
+from pydantic import ConfigDict
 
 DESCRIPTIONS_DIR = Path(__file__).parent / "descriptions"
 NUM_JOINTS = 12
@@ -63,6 +64,49 @@ class TrackingGains:
 
 
 @dataclass(frozen=True)
+class MotorLimits:
+    """What the motors can do beyond their torque (the model's actuator ranges): speed, and the highest jump
+    they can throw the robot into (both checked on references before tracking; speed also simulated)."""
+
+    joint_velocity: tuple[float, ...]  # rad/s, per (hip, thigh, calf) or per joint
+    max_jump_height_m: float  # highest rise of the root above its standing height in a flight phase
+    # Torque in the direction of motion is full up to this share of the speed limit, then falls linearly to
+    # zero at the limit (a motor's torque-speed curve; beyond the limit it can only brake).
+    full_torque_speed_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        if len(self.joint_velocity) not in (3, NUM_JOINTS) or min(self.joint_velocity) <= 0:
+            raise ValueError(f"motors.joint_velocity needs 3 (per joint kind) or {NUM_JOINTS} positive values")
+        if self.max_jump_height_m <= 0 or not 0 <= self.full_torque_speed_share < 1:
+            raise ValueError("motors.max_jump_height_m must be positive and full_torque_speed_share in [0, 1)")
+
+    @property
+    def velocity_limits(self) -> tuple[float, ...]:
+        return self.joint_velocity * (NUM_JOINTS // len(self.joint_velocity))
+
+
+@dataclass(frozen=True)
+class TerminationLimits:
+    """When a tracking episode ends: the robot has left its reference beyond recovery. Sized per robot (a
+    humanoid's 0.25 m of anchor height is most of a Go2's standing height); measured by bench/terminations.py."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    anchor_height_m: float  # |anchor height - reference's|
+    gravity: float  # |projected gravity z - reference's|: a tilt the robot cannot come back from
+    end_effector_height_m: float  # |foot or calf height - reference's|
+    anchor_position_m: float = math.inf  # distance of the anchor from the reference's: the robot is lost
+
+    def __post_init__(self) -> None:
+        if min(self.anchor_height_m, self.gravity, self.end_effector_height_m, self.anchor_position_m) <= 0:
+            raise ValueError("termination limits must be positive")
+
+
+# BeyondMimic's humanoid terminations (no anchor position limit), selectable as "beyondmimic".
+BEYONDMIMIC_TERMINATIONS = TerminationLimits(anchor_height_m=0.25, gravity=0.8, end_effector_height_m=0.25)
+
+
+@dataclass(frozen=True)
 class CameraSpec:
     """The canonical camera, MuJoCo free-camera style: it looks at `lookat` from `distance`."""
 
@@ -97,6 +141,8 @@ class RobotDescription:
     tracking: TrackingGains
     landmarks: tuple[BodyPoint, ...]
     camera: CameraSpec
+    motors: MotorLimits
+    terminations: TerminationLimits
     foot_radius: float = 0.0
     # Directory the description was read from; relative model paths resolve against it.
     base_dir: str = field(default="", compare=False)

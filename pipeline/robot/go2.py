@@ -64,7 +64,7 @@ CALF_UPPER_COLLISION = {
     "FL": (0.012, 0.008, [0.994493, 0, -0.104807, 0]),
 }
 
-STANDING_HEIGHT = 0.27
+STANDING_HEIGHT = 0.288  # the foot spheres on the floor (Menagerie's home keyframe: 0.27, 1.8 cm into it)
 STANDING_JOINTS = (0.0, 0.9, -1.8)
 
 # --- Appearance ---------------------------------------------------------------------------------

@@ -1,16 +1,20 @@
 """Tracking settings: the environment (BeyondMimic's terms with the paper's weights) and PPO.
 
-Reward weights are the paper's; the standard deviations of the exponential kernels are BeyondMimic's
-(the two terms the paper adds, anchor upward velocity and pitch rate, use our own).
+Reward weights are the paper's. The standard deviations of the exponential kernels are BeyondMimic's for
+angles; for lengths and speeds they are sized for a quadruped a third of a humanoid's size (BeyondMimic's
+0.3 m for positions leaves a Go2's 5 cm errors 97 % of the reward: no signal where the gate judges). The
+two terms the paper adds, anchor upward velocity and pitch rate, use our own.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
+from typing import Literal
 
 from pydantic import ConfigDict
 
 from pipeline.devices import check_device
+from pipeline.robot.description import BEYONDMIMIC_TERMINATIONS, TerminationLimits
 
 
 @dataclass(frozen=True)
@@ -34,11 +38,11 @@ class RewardWeights:
 class RewardStds:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    anchor_pos: float = 0.3  # m
-    anchor_ori: float = 0.4  # rad
-    body_pos: float = 0.3  # m
+    anchor_pos: float = 0.15  # m, global (BeyondMimic: 0.3)
+    anchor_ori: float = 0.4  # rad, global
+    body_pos: float = 0.1  # m, bodies re-anchored (BeyondMimic: 0.3)
     body_ori: float = 0.4  # rad
-    body_lin_vel: float = 1.0  # m/s
+    body_lin_vel: float = 0.5  # m/s (BeyondMimic: 1.0)
     body_ang_vel: float = 3.14  # rad/s
     anchor_up_vel: float = 0.5  # m/s
     anchor_pitch_rate: float = 1.0  # rad/s
@@ -58,10 +62,12 @@ class EnvConfig:
     solver_ls_iterations: int | None = 20
     weights: RewardWeights = field(default_factory=RewardWeights)
     stds: RewardStds = field(default_factory=RewardStds)
-    # Terminations (BeyondMimic).
-    anchor_height_limit: float = 0.25  # m
-    gravity_limit: float = 0.8  # projected gravity z difference
-    end_effector_height_limit: float = 0.25  # m, feet and calves
+    # When an episode ends: the robot description's limits, BeyondMimic's humanoid ones, or these.
+    terminations: Literal["robot", "beyondmimic"] | TerminationLimits = "robot"
+    # PD targets: the reference's joint angles + action_scale · action, so the untrained policy (action 0)
+    # already follows the reference's joints and learning corrects for the dynamics; or, as BeyondMimic,
+    # about the default pose.
+    action_offset: Literal["reference", "default"] = "reference"
     # Observation noise (uniform half-widths), actor only.
     noise: bool = True
     noise_anchor_pos: float = 0.25
@@ -85,7 +91,8 @@ class EnvConfig:
     sampling_uniform_share: float = 0.1
     sampling_decay: float = 0.001  # EMA rate of the per-bin failure estimate
     soft_joint_limit: float = 0.9  # share of the joint range beyond which the limit penalty starts
-    randomise: bool = True  # reset noise, pushes, friction, mass; off for evaluation
+    randomise: bool = True  # random start frames, reset noise, pushes; off for evaluation (from frame 0)
+    randomise_physics: bool = True  # friction and base mass per episode; on in evaluation too
     # On a GPU, capture the whole step as one CUDA graph (H100: 1.7× at 1,024 envs, 1.05× at 4,096, where the
     # physics dominates; bench/README.md). Off, or off the GPU, the physics alone is one warp graph.
     cuda_graph: bool = True
@@ -93,9 +100,19 @@ class EnvConfig:
     # the CPU). Costs a compile per process.
     compile: bool = False
 
-    def evaluation(self, envs_per_motion: int) -> EnvConfig:
-        """Full-length episodes from frame 0: no noise, pushes or randomisation."""
-        return replace(self, envs_per_motion=envs_per_motion, noise=False, randomise=False)
+    def evaluation(self, episodes: int) -> EnvConfig:
+        """The gate's episodes: full length from frame 0, friction and mass randomised, observation noise
+        on, no reset noise or pushes."""
+        return replace(self, envs_per_motion=episodes, randomise=False)
+
+    def deterministic(self, envs_per_motion: int = 1) -> EnvConfig:
+        """From frame 0 with nothing random: the same episode every time."""
+        return replace(self, envs_per_motion=envs_per_motion, noise=False, randomise=False, randomise_physics=False)
+
+    def termination_limits(self, robot: TerminationLimits) -> TerminationLimits:
+        if self.terminations == "robot":
+            return robot
+        return BEYONDMIMIC_TERMINATIONS if self.terminations == "beyondmimic" else self.terminations
 
 
 @dataclass(frozen=True)
@@ -163,11 +180,14 @@ class PPOConfig:
 class TrainConfig:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    max_iterations: int = 3000  # the budget cap
+    max_iterations: int = 3000  # the budget cap: "not tracked within budget" beyond it
     time_budget_s: float | None = None  # wall-clock cap for the whole packed run
-    eval_interval: int = 100  # iterations between evaluations
-    success_streak: int = 2  # consecutive successful evaluations that stop training early
-    eval_envs: int = 1  # deterministic: one full-length episode per motion tells
+    eval_interval: int = 100  # iterations between evaluations (the gate's criteria, its episodes)
+    success_streak: int = 2  # consecutive accepted evaluations that stop training (the motion is accepted)
+    # Training stops as "plateaued" when the worst error's share of its limit has not fallen by
+    # plateau_min_gain (relative) over the last plateau_evaluations evaluations.
+    plateau_evaluations: int = 5
+    plateau_min_gain: float = 0.05
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
     def to_dict(self) -> dict:

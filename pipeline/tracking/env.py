@@ -19,7 +19,7 @@ from pipeline.tracking.capture import CapturedStep
 from pipeline.tracking.config import EnvConfig
 from pipeline.tracking.reference import POLICY_FPS, ReferenceMotions
 from pipeline.tracking.sampling import AdaptiveSampler
-from pipeline.tracking.sim import TrackingSim
+from pipeline.tracking.sim import TrackingSim, standing_trim
 
 OBSERVATION_LAYOUT = (
     ("reference_joint_pos", "J"),
@@ -64,6 +64,9 @@ class TrackingEnv:
         d = robot.description
         self.default_joint_pos = torch.tensor(d.default_pose.joints, dtype=torch.float32, device=self.device)
         self.action_scale = d.tracking.action_scale
+        self.limits = config.termination_limits(d.terminations)
+        # Every PD target carries the standing trim, so that action 0 holds a pose instead of sagging under it.
+        self.trim = torch.tensor(standing_trim(robot, config.sim_dt), dtype=torch.float32, device=self.device)
         self.joint_limits = torch.as_tensor(robot.joint_limits, dtype=torch.float32, device=self.device)
         self.anchor = robot.anchor_index
         foot_body, foot_offset = robot.point_indices(d.feet)
@@ -141,8 +144,9 @@ class TrackingEnv:
             )
             lin_vel += noise(n, 3, scale=cfg.reset_lin_vel)
             ang_vel_w += noise(n, 3, scale=cfg.reset_ang_vel)
-            self.sim.randomise_physics(mask, cfg.friction_range, cfg.base_mass_scale, g)
             self._rearm_push(mask)
+        if cfg.randomise_physics:
+            self.sim.randomise_physics(mask, cfg.friction_range, cfg.base_mass_scale, g)
         self.sim.set_state(mask, state, lin_vel, rot.rotate_inverse(state[:, 3:7], ang_vel_w), joint_vel)
         self.episode_length_buf.masked_fill_(mask, 0)
         self.actions.masked_fill_(column, 0.0)
@@ -221,7 +225,7 @@ class TrackingEnv:
         self.actions.copy_(self._action_in)
         self._prev_pos.copy_(self.sim.body_pos())
         self._prev_quat.copy_(self.sim.body_quat())
-        self.sim.step(self.default_joint_pos + self.action_scale * self.actions)
+        self.sim.step(self._offset() + self.action_scale * self.actions)
         self.frame += 1
         self.episode_length_buf += 1
         reward, self.last_terms, self.last_metrics, terminated, time_out, log = self._judge()
@@ -232,6 +236,13 @@ class TrackingEnv:
         self._push()
         return self.get_observations(), reward, dones, self.last_time_out, log
 
+    def _offset(self) -> torch.Tensor:
+        """What action 0 holds: the reference's joints where the robot should be after this step, or the
+        default pose (``EnvConfig.action_offset``); trimmed for the sag of PD under the robot's weight."""
+        if self.cfg.action_offset == "default":
+            return self.default_joint_pos + self.trim
+        return self.ref.joint_pos[self.ref.index(self.motion_of, self.frame + 1)] + self.trim
+
     def _judge_eager(self) -> tuple[torch.Tensor, dict, dict, torch.Tensor, torch.Tensor, dict]:
         """The physics' outcome against the reference: reward, per-env terms (runners slice them per
         motion) and metrics, terminations, time-outs, and the terms' means for the log."""
@@ -239,11 +250,9 @@ class TrackingEnv:
         relative = terms.relative_targets(robot, ref, self.anchor)
         errors = terms.tracking_errors(robot, ref, self.anchor, relative)
         reward, parts = self._rewards(errors)
-        reasons = terms.terminations(
-            robot, ref, self.anchor, self._feet(robot), self._feet(ref), self.end_bodies,
-            self.cfg.anchor_height_limit, self.cfg.gravity_limit, self.cfg.end_effector_height_limit,
-        )  # fmt: skip
-        terminated = reasons["anchor_height"] | reasons["orientation"] | reasons["end_effector"]
+        reasons = terms.terminations(robot, ref, self.anchor, self._feet(robot), self._feet(ref), self.end_bodies,
+                                     self.limits)  # fmt: skip
+        terminated = torch.stack(list(reasons.values())).any(0)
         time_out = self.frame >= self.ref.length[self.motion_of] - 1
         per_env = {f"Episode_Reward/{k}": v for k, v in parts.items()}
         per_env.update({f"Termination/{k}": v.float() for k, v in reasons.items()})

@@ -4,7 +4,7 @@ Checks on the reference itself (50 Hz), each a physical law or a limit of the ro
 
 - joint speeds within the motors' limits (``motors.joint_velocity``);
 - feet not through the floor;
-- a foot on the floor does not slide along it (skating);
+- a foot on the floor does not slide far along it (skating; a pivot's few centimetres are a foot's own);
 - when all four feet are off the floor the body falls as gravity says (no hovering), and it rises no higher
   than the robot can jump (``motors.max_jump_height_m``).
 
@@ -14,32 +14,17 @@ still has to be tracked by a policy to be accepted.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
-from pydantic import ConfigDict
 
 from pipeline.gates.decision import GateDecision
 from pipeline.motion import Motion
 from pipeline.motion.velocity import joint_velocity
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
+from pipeline.tracking.criteria import FeasibilityLimits
 
 GRAVITY = 9.81  # m/s²
-
-
-@dataclass(frozen=True)
-class FeasibilityLimits:
-    __pydantic_config__ = ConfigDict(extra="forbid")
-
-    joint_speed_margin: float = 1.0  # share of the motors' speed limit a reference may use
-    contact_height_m: float = 0.02  # a foot this close to its standing height is on the floor
-    floor_penetration_m: float = 0.03  # deeper under its standing height: through the floor
-    skate_speed_m_s: float = 0.3  # a foot on the floor moving faster than this is sliding ...
-    skate_min_s: float = 0.2  # ... if it keeps doing so for this long
-    min_flight_s: float = 0.1  # all feet off the floor this long is a flight phase
-    ballistic_tolerance_m_s2: float = 3.0  # a flight's mean vertical acceleration may differ from -g by this
 
 
 def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
@@ -48,10 +33,11 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def check_reference(robot: Robot, motion: Motion, limits: FeasibilityLimits = FeasibilityLimits()) -> GateDecision:
+def check_reference(robot: Robot, motion: Motion, limits: FeasibilityLimits | None = None) -> GateDecision:
     """Every check, on ``motion`` at its own rate; the first failures give the reason, all scores are kept."""
+    limits = limits or FeasibilityLimits()
     d, fps = robot.description, motion.fps
-    states = torch.as_tensor(motion.states, dtype=torch.float64)
+    states = torch.tensor(motion.states, dtype=torch.float64)
     fk = ForwardKinematics(robot, dtype=torch.float64)
     feet = fk.feet(states).numpy()  # (T, 4, 3)
     stand_z = float(fk.feet(torch.as_tensor(robot.default_state()))[:, 2].mean())
@@ -91,26 +77,24 @@ def _floor(feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: flo
     return GateDecision(True, scores)
 
 
-def _skating(
-    feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: float, names: list[str]
-) -> GateDecision:
+def _skating(feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: float, names: list[str]) -> GateDecision:
     on_floor = feet[..., 2] <= stand_z + limits.contact_height_m  # (T, 4)
-    speed = np.zeros(on_floor.shape)
-    speed[1:] = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * fps
-    sliding = on_floor & np.concatenate([on_floor[:1], on_floor[:-1]]) & (speed > limits.skate_speed_m_s)
-    need = max(1, round(limits.skate_min_s * fps))
-    worst = (0.0, 0, 0, 0)  # seconds, foot, start, end
+    step = np.zeros(on_floor.shape)
+    step[1:] = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1)
+    sliding = on_floor & np.concatenate([on_floor[:1], on_floor[:-1]]) & (step * fps > limits.skate_speed_m_s)
+    worst = (0.0, 0, 0, 0)  # metres slid, foot, start, end
     for foot in range(feet.shape[1]):
         for start, end in _runs(sliding[:, foot]):
-            if (end - start) / fps > worst[0]:
-                worst = ((end - start) / fps, foot, start, end)
-    seconds, foot, start, end = worst
-    scores = {"max_slide_s": seconds}
-    if end - start >= need:
-        mean = float(speed[start:end, foot].mean())
+            distance = float(step[start:end, foot].sum())
+            if distance > worst[0]:
+                worst = (distance, foot, start, end)
+    distance, foot, start, end = worst
+    scores = {"max_slide_m": distance}
+    if distance > limits.skate_max_m:
+        speed = distance / ((end - start) / fps)
         return GateDecision(
             False, scores,
-            f"infeasible: {names[foot]} slides along the floor at {mean:.2f} m/s for {seconds:.2f} s from "
+            f"infeasible: {names[foot]} slides {100 * distance:.0f} cm along the floor at {speed:.2f} m/s from "
             f"{start / fps:.2f} s (skating)",
         )  # fmt: skip
     return GateDecision(True, scores)

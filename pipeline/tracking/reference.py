@@ -32,6 +32,7 @@ class ReferenceMotions:
     body_lin_vel: torch.Tensor  # (F, B, 3)
     body_ang_vel: torch.Tensor  # (F, B, 3)
     root_state: torch.Tensor  # (F, 19) the states themselves
+    path_length: list[float]  # (M,) metres the root travels in each motion
 
     @staticmethod
     def build(robot: Robot, motions: list[Motion], device: str | torch.device) -> ReferenceMotions:
@@ -67,6 +68,7 @@ class ReferenceMotions:
             body_lin_vel=cat("bl"),
             body_ang_vel=cat("ba"),
             root_state=cat("st"),
+            path_length=[float(np.linalg.norm(np.diff(st[:, :3], axis=0), axis=1).sum()) for st in parts["st"]],
         )
 
     def index(self, motion: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:

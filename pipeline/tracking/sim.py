@@ -1,9 +1,10 @@
 """N worlds of the robot on mujoco_warp, PD position-controlled, with torch views of the state.
 
-The robot's actuators become position servos about a target (kp, kd from the description; the motor
-torque limits are kept as force limits). The same code runs on a CUDA device and on warp's CPU device;
-on both, the decimated steps and the kinematics pass are warp graphs (on CUDA, unless the env captures
-its whole step).
+The robot's actuators become position servos about a target (kp, kd from the description), within the
+motors' torque-speed envelope (``pipeline.robot.motors``): each policy step, every world's actuator force
+range is set from its joints' speeds, so no joint is driven past its motor's speed limit. The same code runs
+on a CUDA device and on warp's CPU device; on both, each physics step and the kinematics pass are warp
+graphs (on CUDA, unless the env captures its whole step).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 import warp as wp
 
 from pipeline.robot.model import Robot
+from pipeline.robot.motors import torque_bounds
 
 
 def pd_model(
@@ -44,6 +46,26 @@ def pd_model(
     if ls_iterations is not None:
         spec.option.ls_iterations = ls_iterations
     return spec.compile()
+
+
+def standing_trim(robot: Robot, sim_dt: float = 0.005, settle_s: float = 1.5, rounds: int = 4) -> np.ndarray:
+    """Per joint, the PD target offset at which the robot, standing on the floor under gravity, holds its
+    default pose: PD sags under load (kp 40 lets a Go2 sink ~5 cm), so targets are trimmed by what it sags.
+    Found by settling in plain MuJoCo a few times, each time trimmed by the sag that is left."""
+    model = pd_model(robot, sim_dt)
+    data = mujoco.MjData(model)
+    actuator_joint = [model.joint(int(model.actuator_trnid[a, 0])).name for a in range(model.nu)]
+    column = [actuator_joint.index(j) for j in robot.description.joints]
+    default = robot.default_state()
+    trim = np.zeros(len(column))
+    for _ in range(rounds):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = robot.state_to_qpos(default)
+        data.ctrl[column] = default[7:] + trim
+        for _ in range(round(settle_s / sim_dt)):
+            mujoco.mj_step(model, data)
+        trim += default[7:] - data.qpos[robot.joint_qpos_adr]
+    return trim
 
 
 def device_name(device: str) -> str:
@@ -73,7 +95,8 @@ class TrackingSim:
         data.qpos[:] = robot.state_to_qpos(robot.default_state())
         mujoco.mj_forward(self.mj_model, data)
         with wp.ScopedDevice(self.wp_device):
-            self.model = mjw.put_model(self.mj_model, batch_sizes={"geom_friction": num_envs, "body_mass": num_envs})
+            batched = {"geom_friction": num_envs, "body_mass": num_envs, "actuator_forcerange": num_envs}
+            self.model = mjw.put_model(self.mj_model, batch_sizes=batched)
             self.data = mjw.put_data(self.mj_model, data, nworld=num_envs, nconmax=64, njmax=320)
         # A chosen cap is meant to be reached: no device printf each time a world stops at it. A model's own
         # limit keeps its warning.
@@ -84,6 +107,7 @@ class TrackingSim:
         self.qpos, self.qvel, self.ctrl = t(self.data.qpos), t(self.data.qvel), t(self.data.ctrl)
         self.xpos, self.xquat = t(self.data.xpos), t(self.data.xquat)
         self.geom_friction, self.body_mass = t(self.model.geom_friction), t(self.model.body_mass)
+        self.forcerange = t(self.model.actuator_forcerange)  # (N, nu, 2)
         self.nominal_friction = self.geom_friction.clone()
         self.nominal_mass = self.body_mass.clone()
         self.contact_geom, self.contact_world = t(self.data.contact.geom), t(self.data.contact.worldid)
@@ -92,6 +116,9 @@ class TrackingSim:
         # ctrl columns in the description's joint order (actuators may be declared in any order).
         actuator_joint = [m.joint(int(m.actuator_trnid[a, 0])).name for a in range(m.nu)]
         self.ctrl_index = torch.tensor([actuator_joint.index(j) for j in robot.description.joints], device=self.device)
+        # Per joint of the description: the motor's peak torque and speed limit.
+        self.torque_max = self.forcerange[0, self.ctrl_index, 1].clone()
+        self.speed_limit = torch.tensor(robot.description.motors.velocity_limits, device=self.device)
         self.qpos_adr = torch.as_tensor(robot.joint_qpos_adr, device=self.device)
         self.dof_adr = torch.as_tensor(robot.joint_dof_adr, device=self.device)
         self.root = robot.root_qpos_adr
@@ -131,14 +158,17 @@ class TrackingSim:
         self._launch("kinematics", lambda: self.mjw.kinematics(self.model, self.data))
 
     def step(self, targets: torch.Tensor) -> None:
-        """Hold the PD targets for `decimation` physics steps."""
+        """Hold the PD targets for `decimation` physics steps; before each, every motor's force range is set
+        from its joint's speed (the torque-speed envelope acts at the simulator's rate, as back-EMF does)."""
         self.ctrl[:, self.ctrl_index] = targets
+        for _ in range(self.decimation):
+            self.apply_motor_envelope()
+            self._launch("step", lambda: self.mjw.step(self.model, self.data))
 
-        def physics() -> None:
-            for _ in range(self.decimation):
-                self.mjw.step(self.model, self.data)
-
-        self._launch("step", physics)
+    def apply_motor_envelope(self) -> None:
+        """Every world's actuator force ranges: what its motors can give at their joints' present speeds."""
+        lo, hi = torque_bounds(self.torque_max, self.joint_vel(), self.speed_limit, self.robot.description.motors)
+        self.forcerange[:, self.ctrl_index] = torch.stack([lo, hi], dim=-1)
 
     def _launch(self, name: str, work: Callable[[], None]) -> None:
         """Run warp ``work`` as a graph: run once (kernels compile), captured, then replayed. Warp graphs

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from pipeline import rotations as rot
+from pipeline.robot.description import TerminationLimits
 
 
 @dataclass
@@ -84,11 +85,10 @@ def terminations(
     robot_feet: torch.Tensor,
     ref_feet: torch.Tensor,
     end_bodies: torch.Tensor,
-    height_limit: float,
-    gravity_limit: float,
-    end_limit: float,
+    limits: TerminationLimits,
 ) -> dict[str, torch.Tensor]:
-    """(N,) bool per reason: anchor height, orientation (projected gravity), feet and calves height."""
+    """(N,) bool per reason: anchor height, orientation (projected gravity), feet and calves height, anchor
+    position (the robot has lost the reference)."""
     gravity_gap = (projected_gravity(ref.quat[:, anchor])[:, 2] - projected_gravity(robot.quat[:, anchor])[:, 2]).abs()
     end_gap = torch.cat(
         [
@@ -98,9 +98,10 @@ def terminations(
         dim=1,
     )
     return {
-        "anchor_height": (ref.pos[:, anchor, 2] - robot.pos[:, anchor, 2]).abs() > height_limit,
-        "orientation": gravity_gap > gravity_limit,
-        "end_effector": (end_gap > end_limit).any(-1),
+        "anchor_height": (ref.pos[:, anchor, 2] - robot.pos[:, anchor, 2]).abs() > limits.anchor_height_m,
+        "orientation": gravity_gap > limits.gravity,
+        "end_effector": (end_gap > limits.end_effector_height_m).any(-1),
+        "anchor_position": (ref.pos[:, anchor] - robot.pos[:, anchor]).norm(dim=-1) > limits.anchor_position_m,
     }
 
 

@@ -80,8 +80,24 @@ def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
     results = _track_concurrently(track, contexts)
     assert track.batches == 1 and set(results) == {1, 2}
     for motion_id, result in results.items():
-        assert result.passed and result.metrics["packed"] == 2 and result.metrics["success"] == 1.0
+        assert result.passed and result.metrics["packed"] == 2 and result.metrics["accepted"]  # standing: trackable
+        assert result.metrics["stop"] == "accepted" and result.metrics["success_share"] >= 0.9
         assert result.outputs["policy_onnx"] == f"m{motion_id:08d}/tracking/1/policy.onnx"
+
+
+def test_an_infeasible_reference_is_rejected_before_any_training(context, store, go2):
+    import io
+
+    from pipeline.motion.formats.native import write_native
+    from pipeline.motion.infeasible import skating
+
+    buffer = io.BytesIO()
+    write_native(skating(go2), buffer, go2.description.joints)
+    key = store.put_bytes("m00000001/extracting/1/motion.npz", buffer.getvalue())
+    track = Track()
+    result = track(context("tracking", 1, {"motion": key}, **TINY_TRACKING))
+    assert not result.passed and "skating" in result.reason and result.metrics["stop"] == "infeasible"
+    assert track.batches == 0 and not result.outputs  # no simulator was built, no policy published
 
 
 def test_stage_resources_are_typed_deployment_settings():

@@ -12,8 +12,10 @@ from collections.abc import Callable
 import numpy as np
 
 from pipeline.generation.choreography.shapes import envelope, osc, pulses, smoothstep, window
-from pipeline.generation.choreography.signals import FL, FR, FRONT, RL, RR, TROT_PAIRS, Signals
+from pipeline.generation.choreography.signals import FL, FPS, FR, FRONT, RL, RR, TROT_PAIRS, Signals
 from pipeline.prompts.proposal import BehaviourCall
+
+GRAVITY = 9.81  # m/s²: jumps fly as bodies do
 
 
 def _side(call: BehaviourCall) -> tuple[int, int, float]:
@@ -188,18 +190,44 @@ def _sway(s, u, a, c):
     s.roll[:] = -0.07 * a * osc(u, c.repetitions) * e
 
 
+def _hermite(t: np.ndarray, z0: float, v0: float, z1: float, v1: float, duration: float) -> np.ndarray:
+    """Cubic from (z0, v0) to (z1, v1) over ``duration`` seconds, ``t`` in [0, 1]."""
+    h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+    h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
+    return h00 * z0 + h10 * duration * v0 + h01 * z1 + h11 * duration * v1
+
+
 def _jumps(s, u, a, count: int, height: float, crouch: float) -> None:
-    slot = u * count
-    v = slot - np.floor(slot)
-    active = (u > 0) & (u < 1)
-    down = -crouch * np.sin(np.pi * np.clip(v / 0.35, 0, 1)) ** 2
-    air_phase = np.clip((v - 0.35) / 0.35, 0, 1)
-    up = height * a * np.sin(np.pi * air_phase)
-    land = -0.5 * crouch * np.sin(np.pi * np.clip((v - 0.7) / 0.3, 0, 1)) ** 2
-    s.dz[:] = np.where(active, np.where(v < 0.35, down, np.where(v < 0.7, up, land)), 0.0)
-    airborne = np.where(active & (v >= 0.35) & (v < 0.7), np.sin(np.pi * air_phase) ** 0.3, 0.0)
+    """``count`` jumps: crouch, push off, a ballistic flight (the body falls at g, all feet up), land, recover.
+    The flight lasts what gravity says for the height, within half of each jump's time."""
+    slot_s = s.n / FPS / count
+    flight_s = min(math.sqrt(8 * height * a / GRAVITY), 0.5 * slot_s)
+    v0 = GRAVITY * flight_s / 2  # take-off speed
+    ground = slot_s - flight_s
+    phases = [("down", 0.3 * ground), ("push", 0.2 * ground), ("air", flight_s), ("land", 0.2 * ground)]
+    phases.append(("recover", slot_s - sum(d for _, d in phases)))
+    tau = np.clip(u, 0.0, 1.0 - 1e-9) * count % 1.0 * slot_s  # seconds into the current jump
+    dz, air = np.zeros(s.n), np.zeros(s.n)
+    start = 0.0
+    for name, duration in phases:
+        inside = (tau >= start) & (tau < start + duration)
+        t = (tau - start) / duration
+        if name == "down":
+            dz[inside] = -crouch * smoothstep(t[inside])
+        elif name == "push":
+            dz[inside] = _hermite(t[inside], -crouch, 0.0, 0.0, v0, duration)
+        elif name == "air":
+            elapsed = t[inside] * duration
+            dz[inside] = v0 * elapsed - 0.5 * GRAVITY * elapsed**2
+            air[inside] = 1.0
+        elif name == "land":
+            dz[inside] = _hermite(t[inside], 0.0, -v0, -0.5 * crouch, 0.0, duration)
+        else:
+            dz[inside] = -0.5 * crouch * (1 - smoothstep(t[inside]))
+        start += duration
+    s.dz[:] = dz
     for leg in range(4):
-        s.raise_leg(leg, airborne, np.zeros((s.n, 3)))  # feet travel with the body while airborne
+        s.raise_leg(leg, air, np.zeros((s.n, 3)))  # feet travel with the body while airborne
 
 
 @primitive("hop")

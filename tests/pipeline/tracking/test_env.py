@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from pipeline.motion import Motion
@@ -17,10 +18,19 @@ def _zero_policy(obs):
 
 
 def test_a_standing_reference_is_tracked_by_zero_actions(go2, standing):
+    """Action 0 follows the reference's joints, trimmed for the PD's sag under the robot's weight."""
     env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).evaluation(2))
     (result,) = evaluate(env, [_zero_policy])
-    assert result.success and result.steps == standing.num_frames - 1
-    assert result.mpjpe_deg < 5.0 and result.mrpe_cm < 5.0 and result.mroe_deg < 3.0, result
+    assert result.completed_share == 1.0 and all(e["steps"] == standing.num_frames - 1 for e in result.episodes)
+    assert result.mpjpe_deg < 1.0 and result.mrpe_cm < 2.5 and result.mroe_deg < 1.0, result.summary()
+
+
+def test_without_the_trim_the_pd_sags_under_the_robots_weight(go2, standing):
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=1).deterministic())
+    assert float(env.trim.abs().max()) > 0.1  # the calves sag ~8° at kp 40
+    env.trim.zero_()
+    (sagging,) = evaluate(env, [_zero_policy])
+    assert sagging.mpjpe_deg > 2.0, sagging.summary()
 
 
 def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, standing):
@@ -31,7 +41,7 @@ def test_solver_caps_reach_the_physics_and_a_standing_robot_stays_tracked(go2, s
     capped = env.sim.mjw.OverflowType.ITERATIONS | env.sim.mjw.OverflowType.LS_ITERATIONS
     assert not env.sim.model.opt.warn_overflow & capped  # reaching a chosen cap prints nothing
     (result,) = evaluate(env, [_zero_policy])
-    assert result.success and result.mpjpe_deg < 5.0, result
+    assert result.completed_share == 1.0 and result.mpjpe_deg < 1.0, result.summary()
 
 
 def test_only_the_chosen_solver_cap_is_silenced(go2, standing):
@@ -41,7 +51,7 @@ def test_only_the_chosen_solver_cap_is_silenced(go2, standing):
 
 
 def test_observations_follow_the_recorded_layout(go2, standing):
-    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).evaluation(2))
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).deterministic(2))
     obs = env.get_observations()
     sizes = env.observation_sizes()
     assert obs["policy"].shape == (2, sum(sizes.values()))
@@ -76,7 +86,46 @@ def test_a_reference_the_robot_cannot_follow_terminates(go2, standing):
     flying[20:, 2] += np.linspace(0, 1.0, len(flying) - 20)  # the reference rises a metre into the air
     env = TrackingEnv(go2, [Motion(flying, 50.0, name="fly")], EnvConfig(envs_per_motion=1).evaluation(1))
     (result,) = evaluate(env, [_zero_policy])
-    assert not result.success and 20 < result.steps < len(flying) - 1
+    (episode,) = result.episodes
+    assert episode["completed"] == 0.0 and 20 < episode["steps"] < len(flying) - 1
+
+
+def test_terminations_are_the_robots_own_unless_chosen(go2, standing):
+    from pipeline.robot.description import BEYONDMIMIC_TERMINATIONS
+
+    robot_sized = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=1).deterministic())
+    assert robot_sized.limits == go2.description.terminations
+    assert robot_sized.limits.anchor_height_m < 0.5 * go2.description.default_pose.root_height  # not a humanoid's
+    paper = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=1, terminations="beyondmimic").deterministic())
+    assert paper.limits == BEYONDMIMIC_TERMINATIONS
+
+
+def test_a_robot_that_loses_its_reference_terminates(go2, standing):
+    sliding = standing.states.copy()
+    sliding[:, 0] += np.linspace(0.0, 1.5, len(sliding))  # the reference walks off without the robot
+    env = TrackingEnv(go2, [Motion(sliding, 50.0, name="off")], EnvConfig(envs_per_motion=1).deterministic())
+    env.reset_all()
+    for _ in range(len(sliding) - 1):
+        env.step(torch.zeros(1, 12))
+        if env.last_terminated.any():
+            break
+    assert env.last_terms["Termination/anchor_position"].item() == 1.0
+
+
+def test_the_motors_torque_speed_envelope_bounds_every_physics_step(go2, standing):
+    from pipeline.robot.motors import torque_bounds
+
+    motors = go2.description.motors
+    peak, limit = torch.tensor([45.0]), torch.tensor([15.7])
+    lo, hi = torque_bounds(peak, torch.tensor([0.0, 7.85, 11.8, 15.7, 20.0, -15.7]), limit, motors)
+    assert hi.tolist() == pytest.approx([45.0, 45.0, 22.4, 0.0, 0.0, 45.0], abs=0.1)  # drive falls to 0 at the limit
+    assert lo.tolist() == pytest.approx([-45.0, -45.0, -45.0, -45.0, -45.0, 0.0], abs=0.1)  # braking stays whole
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2).deterministic(2))
+    env.sim.qvel[:, env.sim.dof_adr] = torch.tensor([[31.0] * 12, [-31.0] * 12])  # every joint past its limit
+    env.sim.apply_motor_envelope()  # as before each physics step
+    rng = env.sim.forcerange[:, env.sim.ctrl_index]
+    assert (rng[0, :, 1] == 0).all() and (rng[1, :, 0] == 0).all()  # no torque left to drive them further
+    assert torch.allclose(rng[0, :, 0], -env.sim.torque_max) and torch.allclose(rng[1, :, 1], env.sim.torque_max)
 
 
 def test_only_the_envs_that_end_are_reset(go2, standing):
@@ -118,7 +167,8 @@ def test_pushes_kick_only_the_envs_that_are_due_and_rearm_their_timers(go2, stan
     calm.push_timer[:] = 0.0
     before = calm.sim.qvel.clone()
     calm._push()
-    assert torch.equal(calm.sim.qvel, before)  # evaluation: no pushes
+    assert torch.equal(calm.sim.qvel, before)  # evaluation: no pushes ...
+    assert calm.cfg.randomise_physics and calm.cfg.noise  # ... but randomised friction and mass, and noise
 
 
 def test_adaptive_sampling_starts_more_often_before_failures():

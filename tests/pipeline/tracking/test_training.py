@@ -10,6 +10,7 @@ import torch
 
 from pipeline.generation.choreography import Choreographer
 from pipeline.prompts.proposal import parse_prompt
+from pipeline.robot.description import TerminationLimits
 from pipeline.tracking.config import EnvConfig, TrainConfig
 from pipeline.tracking.evaluate import evaluate
 from pipeline.tracking.trainer import TrackingTrainer
@@ -22,17 +23,20 @@ def sit(go2):
 
 @pytest.mark.slow
 def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
-    """With the paper's terminations the Go2 never falls, so on a CPU budget the reward barely tells good
-    from bad tracking (bench/README.md). Strict terminations (4 cm of anchor or foot height, 0.05 of
-    gravity) make survival the signal, and 15 iterations of 32 envs already track better."""
-    strict = EnvConfig(envs_per_motion=32, anchor_height_limit=0.04, gravity_limit=0.05, end_effector_height_limit=0.04)
+    """The learning loop learns: BeyondMimic's actions about the default pose (action 0 stands still) and
+    strict terminations (4 cm of anchor or foot height, 0.05 of gravity) make survival the signal, and 15
+    iterations of 32 envs already survive longer and track the bodies better."""
+    strict = EnvConfig(
+        envs_per_motion=32, action_offset="default",
+        terminations=TerminationLimits(anchor_height_m=0.04, gravity=0.05, end_effector_height_m=0.04),
+    )  # fmt: skip
     trainer = TrackingTrainer(go2, [sit], strict, TrainConfig(max_iterations=15, eval_interval=1000))
     (before,) = evaluate(trainer.eval_env, trainer.policies())
     (result,) = trainer.train()
     after = result.evaluation
     assert result.iterations == 15 and len(result.mean_reward) == 15
-    assert after.mean_reward > before.mean_reward + 0.002, (before, after)
-    assert after.mbpe_mm < before.mbpe_mm, (before, after)
+    assert after.mean("steps") > before.mean("steps") + 2, (before.summary(), after.summary())  # survives longer
+    assert after.mbpe_mm < before.mbpe_mm, (before.summary(), after.summary())
 
 
 def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_path):
@@ -48,19 +52,26 @@ def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_
     first, second = (dict(r.alg.actor.named_parameters()) for r in trainer.runners)
     assert all(not torch.equal(first[k], second[k]) for k in first)  # one policy per motion
     for r in results:
-        assert r.iterations == 2 and r.evaluation.steps > 0 and r.checkpoint.exists()
+        assert r.evaluation.episodes and r.checkpoint.exists() and r.curve
         assert np.isfinite([r.evaluation.mpjpe_deg, r.evaluation.mbpe_mm]).all()
     run = results[1].checkpoint.parent
     assert any(run.glob("events.out.tfevents.*"))  # TensorBoard logs
     layout = json.loads((run / "policy.json").read_text())
     assert layout["observation"]["size"] == 75 and layout["action"]["action_scale"] == 0.25
+    assert layout["action"]["offset"] == "reference" and len(layout["action"]["trim"]) == 12
+
+    import shutil
 
     import onnxruntime
 
+    alone = tmp_path / "published"  # as the artifact store keeps it: the one file, nothing beside it
+    alone.mkdir()
+    shutil.copy(run / "policy.onnx", alone / "policy.onnx")
+    assert not list(run.glob("*.onnx.data"))
     obs = trainer.env.get_observations()[trainer.env.slices[1]]
     with torch.inference_mode():
         expected = trainer.runners[1].alg.get_policy()(obs).numpy()
-    session = onnxruntime.InferenceSession(str(run / "policy.onnx"))
+    session = onnxruntime.InferenceSession(str(alone / "policy.onnx"))
     name = session.get_inputs()[0].name
     for row, want in zip(obs["policy"].numpy(), expected, strict=True):  # the robot runs one observation at a time
         (got,) = session.run(None, {name: row[None]})
