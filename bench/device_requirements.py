@@ -6,10 +6,24 @@ GPU figures use the ``sim`` generator. Run with the project's venv: ``.venv/bin/
 
 from __future__ import annotations
 
+import argparse
 import re
 from importlib.metadata import PackageNotFoundError, distribution
 
 IMAGE = ("torch", "numpy", "opencv-python-headless")
+# `--for tracking`: what bench/tracking.py needs (simulation, PPO, export and the ONNX replay), a fifth of the
+# whole site, so that a gate run on the device waits for one carried part instead of six.
+TRACKING = (
+    "mujoco",
+    "mujoco-warp",
+    "warp-lang",
+    "rsl-rl-lib",
+    "onnx",
+    "onnxscript",
+    "onnxruntime",
+    "pydantic",
+    "pyyaml",
+)
 LEFT_OUT = {"transformers", "diffusers", "peft", "accelerate", "ftfy"}
 
 
@@ -44,8 +58,11 @@ def closure(roots, stop=frozenset()) -> set[str]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--for", dest="purpose", choices=["all", "tracking"], default="all")
+    roots = ["unimo"] if parser.parse_args().purpose == "all" else list(TRACKING)
     image = closure(IMAGE)
-    for name in sorted(closure(["unimo"], stop=image | LEFT_OUT) - {"unimo"}):
+    for name in sorted(closure(roots, stop=image | LEFT_OUT) - {"unimo"}):
         print(f"{name}=={distribution(name).version}")
 
 

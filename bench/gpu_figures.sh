@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | packing [ITERATIONS] | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
+#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS]]]
+#                             | packing [ITERATIONS]
+#                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -26,6 +28,15 @@ case "$1" in
       python3 bench/tracking.py train --motions 10 --envs-per-motion 1024 --minutes "${2:-6}" "$graph" \
         --json "$out/train.json" 2>&1 | tee "$out/train.log"
     fi ;;
+  gate)
+    # The tracking gate's table (bench/README.md): the ten gate clips trained to criterion, 4,096 envs a motion,
+    # resumable across calls and sessions: the state comes in at STATE (carried; default .gpu_state/state.pt)
+    # and goes back as $OUT/state.pt at every checkpoint, to be committed and carried in next time. The run ends
+    # (each motion's verdict, exports replayed in plain MuJoCo) at ITERATIONS (default the paper's 3,000).
+    state=${3:-.gpu_state/state.pt}; [ -f "$state" ] && cp "$state" "$out/state.pt"
+    python3 bench/tracking.py train --motions 10 --envs-per-motion 4096 --minutes "${2:-8}" --state "$out/state.pt" \
+      --iterations "${4:-3000}" --log-dir /tmp/gate_runs --json "$out/gate.json" 2>&1 \
+      | grep -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

@@ -4,19 +4,22 @@
 # into 50 MB parts, one per device call (a call carries at most 64 MiB, tree included).
 # On the device, after the last part:  cat /tmp/dw/part_* | xz -d | tar x -C /tmp; PYTHONPATH=/tmp/site312
 # (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
+#   bash bench/pack_device_site.sh            # everything unimo needs (six parts)
+#   bash bench/pack_device_site.sh tracking   # only what bench/tracking.py needs (`gpu_figures.sh gate`)
 set -euo pipefail
+purpose=${1:-all}
 cd "$(git rev-parse --show-toplevel)"
 work=$(mktemp -d)
 plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64
       --platform manylinux2014_x86_64)
-# Every runtime dependency beyond the GPU image, at the versions of this checkout's venv (bench/device_requirements.py).
-mapfile -t pins < <(.venv/bin/python bench/device_requirements.py)
+# Every runtime dependency beyond the GPU image, at the versions of this checkout's venv (bench/device_requirements.py --for "$purpose").
+mapfile -t pins < <(.venv/bin/python bench/device_requirements.py --for "$purpose")
 python3 -m pip install -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
   --target "$work/site312" "${pins[@]}"
 rm -rf "$work/site312/ray/jars"  # Ray's Java runtime: 35 MB nobody here uses
 # ffmpeg (≈ 50 MB compressed) only goes in its own part, carried where the machine has no ffmpeg of its own
 # (then IMAGEIO_FFMPEG_EXE=/tmp/ffmpeg/ffmpeg-linux-x86_64-*).
-mkdir -p "$work/ffmpeg" && mv "$work"/site312/imageio_ffmpeg/binaries/ffmpeg-* "$work/ffmpeg/"
+mkdir -p "$work/ffmpeg" && mv "$work"/site312/imageio_ffmpeg/binaries/ffmpeg-* "$work/ffmpeg/" 2>/dev/null || true
 tar cf - -C "$work" site312 | xz -T0 -6 > "$work/site.tar.xz"
 rm -rf .devwheels && mkdir -p .devwheels
 split -b 50M -d "$work/site.tar.xz" .devwheels/part_

@@ -247,7 +247,7 @@ def train(args) -> dict:
         rows.append({
             "motion": r.name, "accepted": r.accepted, "stop": r.stop or "running", "iterations": r.iterations,
             "minutes": r.seconds / 60, "minutes_to_first_pass": first_pass, **r.evaluation.summary(),
-            "reason": r.reason, "curve": r.curve,
+            "reason": r.reason, "sim2sim": r.sim2sim, "curve": r.curve,
         })  # fmt: skip
     print(f"{'motion':36s} {'ok':>3s} {'stop':>9s} {'iters':>6s} {'min':>5s} {'MPJPE°':>7s} {'MBPEmm':>7s} "
           f"{'MRPEcm':>7s} {'MROE°':>6s}  reason")  # fmt: skip

@@ -10,6 +10,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
 
+from pipeline.tracking.criteria import ERRORS
 from services.lifecycle import STAGES, MotionState, RunState
 from services.models import Batch, Motion, StageRun
 
@@ -17,7 +18,7 @@ from services.models import Batch, Motion, StageRun
 DISTRIBUTION_METRICS: dict[str, tuple[str, ...]] = {
     "semantic_gate": ("similarity",),
     "geometric_gate": ("reprojection_mean_px", "reprojection_max_px"),
-    "tracking": ("mpjpe_deg", "mbpe_mm", "mrpe_cm", "mroe_deg"),
+    "tracking": ERRORS,
 }
 DISTRIBUTION_SAMPLE = 5000  # latest tries per stage that feed a histogram
 

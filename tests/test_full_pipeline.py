@@ -17,9 +17,11 @@ from services.settings import Settings
 from workers.artifacts import ArtifactStore
 from workers.stage_specs import product_stages
 
+# The quick preset trains 2 iterations: enough for a mild motion (the untrained policy, PD to the reference's
+# joints, already nods within the criteria), not for a sit (bench/README.md, "Criteria calibration").
 PROMPTS = [
-    ("sit down, then wave your left paw", {}),
-    ("turn around", {}),
+    ("nod twice", {}),
+    ("sit down", {}),
     ("moonwalk elegantly across a stage", {}),  # nothing the sim generator can play: rejected at generation
 ]
 
@@ -47,6 +49,9 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         for m in motions:
             if m.state == MotionState.REJECTED:
                 assert m.reason and m.end_stage, m.id
+        for m in motions:
+            if m.state == MotionState.REJECTED and m.end_stage == "tracking":
+                assert "episodes" in m.reason, m.reason  # names the criterion and how many episodes failed it
         moonwalk = motions[2]
         assert moonwalk.state == MotionState.REJECTED and moonwalk.end_stage == "generating"
         assert "cannot play" in moonwalk.reason

@@ -18,6 +18,7 @@ from pipeline.devices import resolve_device
 from pipeline.motion.formats import read_motions
 from pipeline.motion.motion import MotionError
 from pipeline.robot.model import load_robot
+from pipeline.tracking.criteria import ERRORS, LABELS
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingTrainer
 from services.batch_settings import BatchSettings
@@ -80,12 +81,10 @@ def track(
 
             results = trainer.train(update)
         rows += [{"name": r.name, **r.metrics(), "reason": r.reason} for r in results]
-    table = Table("motion", "accepted", "stop", "iterations", "MPJPE °", "MBPE mm", "MRPE cm", "MROE °", "why not")
+    errors = [f"{LABELS[k][0]}{LABELS[k][1]}" for k in ERRORS]
+    table = Table("motion", "accepted", "stop", "iterations", *errors, "why not")
     for row in rows:
-        fig = (
-            f"{row[k]:.1f}" if isinstance(row.get(k), float) else "—"
-            for k in ("mpjpe_deg", "mbpe_mm", "mrpe_cm", "mroe_deg")
-        )
+        fig = (f"{row[k]:.1f}" if isinstance(row.get(k), float) else "—" for k in ERRORS)
         table.add_row(
             row["name"], "yes" if row["accepted"] else "no", row["stop"], str(row.get("iterations", 0)), *fig,
             row["reason"],

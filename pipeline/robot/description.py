@@ -104,6 +104,8 @@ class TerminationLimits:
 
 # BeyondMimic's humanoid terminations (no anchor position limit), selectable as "beyondmimic".
 BEYONDMIMIC_TERMINATIONS = TerminationLimits(anchor_height_m=0.25, gravity=0.8, end_effector_height_m=0.25)
+# None: for measuring a baseline (standing still) through the whole clip, however far it leaves the reference.
+NEVER_TERMINATE = TerminationLimits(anchor_height_m=math.inf, gravity=math.inf, end_effector_height_m=math.inf)
 
 
 @dataclass(frozen=True)

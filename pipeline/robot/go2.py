@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
-import numpy as np
 
 LEGS = ("FL", "FR", "RL", "RR")
 
@@ -64,8 +63,6 @@ CALF_UPPER_COLLISION = {
     "FL": (0.012, 0.008, [0.994493, 0, -0.104807, 0]),
 }
 
-STANDING_HEIGHT = 0.288  # the foot spheres on the floor (Menagerie's home keyframe: 0.27, 1.8 cm into it)
-STANDING_JOINTS = (0.0, 0.9, -1.8)
 
 # --- Appearance ---------------------------------------------------------------------------------
 SILVER = (0.78, 0.80, 0.84, 1.0)
@@ -230,6 +227,4 @@ def build_go2_spec() -> mujoco.MjSpec:
                 ctrllimited=True,
             )
 
-    home = np.concatenate([[0, 0, STANDING_HEIGHT, 1, 0, 0, 0], np.tile(STANDING_JOINTS, 4)])
-    spec.add_key(name="home", qpos=home.tolist())
     return spec

@@ -4,20 +4,22 @@ Evaluated over ``episodes`` episodes from frame 0, with friction and mass random
 on (no pushes): an episode succeeds when it reaches the end without a termination and every error stays
 within its limit; the motion passes when at least ``min_success_share`` of its episodes succeed.
 
-| error | what                                              | absolute limit (default)                 |
-|-------|---------------------------------------------------|------------------------------------------|
-| MPJPE | mean joint error                                  | 8°                                       |
-| MBPE  | mean body position error, bodies re-anchored      | 80 mm                                    |
-| MRPE  | mean global root position error                   | 8 cm + 10 cm per metre the root travels  |
-| MROE  | mean global root orientation error (heading too)  | 10°                                      |
-| peaks | worst frame: joints / root position / orientation | 30° / 30 cm / 30°                        |
+| error | what                                                 | absolute limit (default)                 |
+|-------|------------------------------------------------------|------------------------------------------|
+| MPJPE | mean joint error                                     | 8°                                       |
+| MBPE  | mean body position error, bodies re-anchored         | 80 mm                                    |
+| MFPE  | mean foot position error, feet re-anchored           | 60 mm                                    |
+| MRPE  | mean global root position error                      | 8 cm + 10 cm per metre the root travels  |
+| MROE  | mean global root orientation error (heading too)     | 10°                                      |
+| peaks | worst frame: joints / root position / orientation    | 30° / 30 cm / 30°                        |
 
 Absolute limits alone cannot tell doing from not doing: a robot that stands still through a mild motion
-errs little. So every error is also held to standing still's on the same clip (PD about the default pose):
-beyond a floor — the error every clip has, as a simulated robot never sits exactly on a kinematic
-reference (contacts, sag) — the policy must remove at least ``1 - max_share_of_standing`` of what standing
-still leaves, limit = floor + share · (standing − floor). A clip on which standing still stays within
-every floor barely moves and is judged on the absolute limits. Defaults: bench/tracking_criteria.py.
+errs little, and a clip's action may be one second of five. So each error's worst second (its largest mean
+over any second of the episode) is also held to standing still's on the same clip (PD about the default
+pose, the whole clip): at most ``max_share_of_standing`` of it, or at most its ``tracked`` level, what our
+trained policies reach in their worst second (bench/README.md), which counts as tracking whatever standing
+still scores. Calibration: bench/tracking_criteria.py; standing still fails on every clip that moves more
+than trained policies err.
 
 Before any of this, the reference itself must be something the robot can do (``FeasibilityLimits``,
 ``pipeline.tracking.feasibility``).
@@ -29,13 +31,16 @@ from dataclasses import dataclass, field
 
 from pydantic import ConfigDict
 
-ERRORS = ("mpjpe_deg", "mbpe_mm", "mrpe_cm", "mroe_deg")
+ERRORS = ("mpjpe_deg", "mbpe_mm", "mfpe_mm", "mrpe_cm", "mroe_deg")
+WORST_SECOND = {name: f"worst_second_{name}" for name in ERRORS}  # an error's largest mean over 1 s of the clip
 PEAKS = ("peak_joint_deg", "peak_root_cm", "peak_ori_deg")
 LABELS = {
-    "mpjpe_deg": ("MPJPE", "°"), "mbpe_mm": ("MBPE", " mm"), "mrpe_cm": ("MRPE", " cm"), "mroe_deg": ("MROE", "°"),
+    "mpjpe_deg": ("MPJPE", "°"), "mbpe_mm": ("MBPE", " mm"), "mfpe_mm": ("MFPE", " mm"), "mrpe_cm": ("MRPE", " cm"),
+    "mroe_deg": ("MROE", "°"),
     "peak_joint_deg": ("peak joint error", "°"), "peak_root_cm": ("peak root error", " cm"),
     "peak_ori_deg": ("peak orientation error", "°"),
 }  # fmt: skip
+LABELS |= {WORST_SECOND[k]: (f"worst-second {LABELS[k][0]}", LABELS[k][1]) for k in ERRORS}
 
 
 @dataclass(frozen=True)
@@ -54,19 +59,19 @@ class FeasibilityLimits:
 
 
 @dataclass(frozen=True)
-class StandingFloors:
-    """Errors every clip has (measured: standing still through a standing clip, bench/tracking_criteria.py,
-    with room for randomised friction and mass); the relative limits start above them."""
+class TrackedLevels:
+    """Worst-second errors that count as tracking the clip, whatever standing still scores on it. Trained
+    policies (bench/README.md, H200) reach 3.1–4.8°, 10–21 mm, 12–41 mm (mocap feet; choreographed: 12–17),
+    1.1–7 cm and 1.5–5.1° in their worst second; standing still's on a clip above these levels is motion the
+    gate can see. The paper's whole-clip means are 3.4°, 40.6 mm, 3.8 cm, 2.7°."""
 
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    mpjpe_deg: float = 2.0
+    mpjpe_deg: float = 4.0
     mbpe_mm: float = 20.0
+    mfpe_mm: float = 20.0
     mrpe_cm: float = 3.0
     mroe_deg: float = 3.0
-    peak_joint_deg: float = 3.0
-    peak_root_cm: float = 5.0
-    peak_ori_deg: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,7 @@ class TrackingCriteria:
     min_success_share: float = 0.9
     max_mpjpe_deg: float = 8.0
     max_mbpe_mm: float = 80.0
+    max_mfpe_mm: float = 60.0
     max_mrpe_cm: float = 8.0
     max_mrpe_cm_per_m: float = 10.0  # allowance per metre the reference root travels
     max_mroe_deg: float = 10.0
@@ -84,27 +90,29 @@ class TrackingCriteria:
     max_peak_root_cm: float = 30.0
     max_peak_ori_deg: float = 30.0
     max_share_of_standing: float = 0.5
-    standing_floors: StandingFloors = field(default_factory=StandingFloors)
+    tracked: TrackedLevels = field(default_factory=TrackedLevels)
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or not 0 < self.min_success_share <= 1 or not 0 < self.max_share_of_standing <= 1:
             raise ValueError("episodes ≥ 1, min_success_share and max_share_of_standing in (0, 1]")
 
     def limits(self, path_m: float, standing: dict[str, float] | None) -> dict[str, float]:
-        """Each error's limit on a clip whose root travels ``path_m``, given standing still's errors."""
+        """Each error's limit on a clip whose root travels ``path_m``: the means' and peaks' absolute ones and,
+        given standing still's errors on the clip, the worst seconds' relative ones."""
         limits = {
             "mpjpe_deg": self.max_mpjpe_deg,
             "mbpe_mm": self.max_mbpe_mm,
+            "mfpe_mm": self.max_mfpe_mm,
             "mrpe_cm": self.max_mrpe_cm + self.max_mrpe_cm_per_m * path_m,
             "mroe_deg": self.max_mroe_deg,
             "peak_joint_deg": self.max_peak_joint_deg,
             "peak_root_cm": self.max_peak_root_cm,
             "peak_ori_deg": self.max_peak_ori_deg,
         }
-        for name in (*ERRORS, *PEAKS) if standing else ():
-            floor = getattr(self.standing_floors, name)
-            if standing[name] > floor:
-                limits[name] = min(limits[name], floor + self.max_share_of_standing * (standing[name] - floor))
+        for name in ERRORS if standing else ():
+            limits[WORST_SECOND[name]] = max(
+                getattr(self.tracked, name), self.max_share_of_standing * standing[WORST_SECOND[name]]
+            )
         return limits
 
 
@@ -139,12 +147,14 @@ def judge(
         falls = n - sum(completed)
         if falls > n * (1 - criteria.min_success_share):
             reason = f"terminated (fell or lost the reference) in {falls} of {n} episodes"
-        else:
-            label, unit = LABELS[worst]
-            over = sum(1 for e, ok in zip(episodes, completed, strict=True) if ok and e[worst] > limits[worst])
+        else:  # the criterion that fails most completed episodes (ties: the one furthest over)
+            kept = [e for e, ok in zip(episodes, completed, strict=True) if ok]
+            over = {k: sum(e[k] > limits[k] for e in kept) for k in limits}
+            name = max(limits, key=lambda k: (over[k], ratios[k]))
+            (label, unit), values = LABELS[name], [e[name] for e in episodes]
             reason = (
-                f"{label} {_median([e[worst] for e in episodes]):.1f}{unit} > {limits[worst]:.1f}{unit} "
-                f"({ratios[worst]:.1f}× the limit; over it in {over} of {n} episodes)"
+                f"{label} over {limits[name]:.1f}{unit} in {over[name]} of {n} episodes "
+                f"(median {_median(values):.1f}{unit}, worst {max(values):.1f}{unit})"
             )
         reason += f"; {sum(within)} of {n} episodes within every limit, {criteria.min_success_share:.0%} needed"
     return Verdict(accepted, success, sum(completed) / n, worst, ratios[worst], limits, reason)

@@ -257,7 +257,7 @@ class TrackingEnv:
         per_env = {f"Episode_Reward/{k}": v for k, v in parts.items()}
         per_env.update({f"Termination/{k}": v.float() for k, v in reasons.items()})
         log = {k: v.mean() for k, v in per_env.items()}
-        return reward, per_env, self._metrics(robot, relative[0], errors), terminated, time_out, log
+        return reward, per_env, self._metrics(robot, relative, errors), terminated, time_out, log
 
     def _rewards(self, errors: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         w, s = self.cfg.weights, self.cfg.stds
@@ -271,14 +271,17 @@ class TrackingEnv:
         return total, parts
 
     def _metrics(
-        self, robot: terms.Bodies, rel_pos: torch.Tensor, errors: dict[str, torch.Tensor]
+        self, robot: terms.Bodies, relative: tuple[torch.Tensor, torch.Tensor], errors: dict[str, torch.Tensor]
     ) -> dict[str, torch.Tensor]:
-        """Per-env tracking errors: joints (rad), bodies re-anchored (m), root position (m) and orientation
-        (rad); the root's are the square roots of the reward's squared errors."""
+        """Per-env tracking errors: joints (rad), bodies and feet re-anchored (m), root position (m) and
+        orientation (rad); the root's are the square roots of the reward's squared errors."""
         idx = self.ref.index(self.motion_of, self.frame)
+        rel_pos, rel_quat = relative
+        target_feet = self._feet(terms.Bodies(rel_pos, rel_quat))
         return {
             "joint": (self.ref.joint_pos[idx] - self.sim.joint_pos()).abs().mean(-1),
             "body_pos": (rel_pos - robot.pos).norm(dim=-1).mean(-1),
+            "foot_pos": (target_feet - self._feet(robot)).norm(dim=-1).mean(-1),
             "root_pos": errors["anchor_pos"].sqrt(),
             "root_ori": errors["anchor_ori"].sqrt(),
         }

@@ -3,7 +3,8 @@
 Only ``policy.onnx`` and ``policy.json`` are used: the observation is built from the layout the json gives,
 the ONNX runs one observation at a time, and the PD torque is computed here, outside the simulator,
 clipped to the motors' torque-speed envelope (the limits in the json), at the simulator's rate. The errors
-are measured as the gate measures them, so they can be set beside the ones it recorded.
+are measured as the gate measures them, so they can be set beside the ones it recorded; the tracking stage
+accepts a motion only when this replay of what it publishes stays within the gate's absolute limits.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import onnxruntime
 import torch
 
 from pipeline import rotations as rot
+from pipeline.gates.decision import GateDecision
 from pipeline.motion import Motion
 from pipeline.motion.kinematics import body_trajectory
 from pipeline.motion.resample import resample
@@ -27,6 +29,7 @@ from pipeline.robot.kinematics import mujoco_body_poses
 from pipeline.robot.model import Robot
 from pipeline.robot.motors import torque_bounds
 from pipeline.tracking import terms
+from pipeline.tracking.criteria import LABELS, TrackingCriteria
 from pipeline.tracking.reference import POLICY_FPS
 from pipeline.tracking.sim import pd_model
 
@@ -117,7 +120,26 @@ def replay(policy_dir: str | Path, robot: Robot, motion: Motion) -> Replay:
             fell = True
             break
     mean = sums / max(steps, 1)
-    return Replay(steps, fell, math.degrees(mean[0]), 1000 * mean[1], 100 * mean[2], math.degrees(mean[3]))
+    return Replay(
+        steps, fell, math.degrees(mean[0]), float(1000 * mean[1]), float(100 * mean[2]), math.degrees(mean[3])
+    )
+
+
+def judge_replay(replay: Replay, criteria: TrackingCriteria, path_m: float) -> GateDecision:
+    """The exported policy, replayed, must stay up and within the gate's absolute limits on the mean errors."""
+    errors = {name: getattr(replay, name) for name in ("mpjpe_deg", "mbpe_mm", "mrpe_cm", "mroe_deg")}
+    scores = {f"sim2sim_{k}": v for k, v in errors.items()} | {"sim2sim_fell": float(replay.fell)}
+    if replay.fell:
+        return GateDecision(False, scores, f"the exported policy, replayed in MuJoCo, fell after {replay.steps} steps")
+    limits = criteria.limits(path_m, None)
+    over = [k for k, v in errors.items() if v > limits[k]]
+    if over:
+        (label, unit), name = LABELS[over[0]], over[0]
+        return GateDecision(
+            False, scores,
+            f"the exported policy, replayed in MuJoCo: {label} {errors[name]:.1f}{unit} > {limits[name]:.1f}{unit}",
+        )  # fmt: skip
+    return GateDecision(True, scores)
 
 
 def _poses(robot: Robot, state: np.ndarray) -> terms.Bodies:

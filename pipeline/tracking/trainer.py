@@ -27,12 +27,14 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from pipeline.motion import Motion
+from pipeline.robot.description import NEVER_TERMINATE
 from pipeline.robot.model import Robot
 from pipeline.tracking.config import EnvConfig, TrainConfig
-from pipeline.tracking.criteria import ERRORS, PEAKS, TrackingCriteria, Verdict, judge
+from pipeline.tracking.criteria import ERRORS, PEAKS, WORST_SECOND, TrackingCriteria, Verdict, judge
 from pipeline.tracking.env import TrackingEnv
 from pipeline.tracking.evaluate import Evaluation, evaluate
 from pipeline.tracking.export import export_policy
+from pipeline.tracking.sim2sim import judge_replay, replay
 
 
 class MotionSlice:
@@ -63,7 +65,7 @@ class TrackingResult:
     path_m: float  # how far the reference's root travels
     standing: dict[str, float]  # standing still's errors on the clip (the relative criterion's yardstick)
     accepted: bool = False
-    stop: str = ""  # accepted, plateaued or budget
+    stop: str = ""  # accepted, plateaued, budget, or export (its exported policy failed the replay)
     reason: str = ""  # a rejection's, in words
     iterations: int = 0
     evaluation: Evaluation = field(default_factory=Evaluation.empty)  # the last one
@@ -72,6 +74,7 @@ class TrackingResult:
     mean_reward: list[float] = field(default_factory=list)  # per iteration, per env step
     seconds: float = 0.0
     checkpoint: Path | None = None
+    sim2sim: dict[str, float] = field(default_factory=dict)  # the exported policy replayed in plain MuJoCo
 
     def metrics(self) -> dict[str, object]:
         """What the stage records: the decision, its errors and limits, the learning curve."""
@@ -81,7 +84,7 @@ class TrackingResult:
             "train_seconds": self.seconds, **self.evaluation.summary(),
             "success_share": v.success_share if v else 0.0, "worst": v.worst if v else "",
             "worst_ratio": v.worst_ratio if v else None, "limits": v.limits if v else {},
-            "standing": self.standing, "path_m": self.path_m, "curve": self.curve,
+            "standing": self.standing, "path_m": self.path_m, "curve": self.curve, **self.sim2sim,
         }  # fmt: skip
 
 
@@ -194,8 +197,12 @@ class TrackingTrainer:
             result.evaluation = Evaluation(tuple(saved.pop("episodes")), saved.pop("eval_reward"))
             for key, value in saved.items():
                 setattr(result, key, value)
-            if result.evaluation.episodes:
-                result.verdict = judge(list(result.evaluation.episodes), self.criteria, result.path_m, result.standing)
+            episodes = list(result.evaluation.episodes)
+            if episodes:
+                try:
+                    result.verdict = judge(episodes, self.criteria, result.path_m, result.standing)
+                except KeyError as exc:
+                    raise ValueError(f"{path} is of an older gate (episodes lack {exc}); start afresh") from exc
         self._elapsed_before = max((r.seconds for r in self.results), default=0.0)
         return int(state["iteration"])
 
@@ -277,7 +284,9 @@ class TrackingTrainer:
             recent = [c["accepted"] for c in r.curve[-cfg.success_streak :]]
             if len(recent) == cfg.success_streak and all(recent):
                 self.active[i], r.accepted, r.stop = False, True, "accepted"
-            elif _plateaued([c["score"] for c in r.curve], cfg.plateau_evaluations, cfg.plateau_min_gain):
+            elif not verdict.accepted and _plateaued(
+                [c["score"] for c in r.curve], cfg.plateau_evaluations, cfg.plateau_min_gain
+            ):
                 self.active[i], r.stop = False, "plateaued"
                 r.reason = f"errors plateaued: {verdict.reason} (after {it} iterations)"
         for runner in self.runners:
@@ -294,13 +303,23 @@ class TrackingTrainer:
             if not r.accepted:
                 why = r.verdict.reason if r.verdict and not r.verdict.accepted else "it was not accepted twice in a row"
                 r.reason = f"not tracked within budget: {why} (after {r.iterations} iterations)"
-        for result, runner in zip(self.results, self.runners, strict=True):
+        for result, runner, motion in zip(self.results, self.runners, self.motions, strict=True):
             if runner.logger.writer is not None:
                 run_dir = Path(runner.logger.log_dir)
                 runner.save(str(run_dir / "model.pt"))
                 export_policy(runner, self.env, self.robot, run_dir)
                 result.checkpoint = run_dir / "model.pt"
                 runner.logger.stop_logging_writer()
+                if result.accepted:
+                    self._judge_export(result, run_dir, motion)
+
+    def _judge_export(self, result: TrackingResult, run_dir: Path, motion: Motion) -> None:
+        """What is published is what must perform it: the exported ONNX, replayed outside the training
+        simulator (``pipeline.tracking.sim2sim``), within the gate's absolute limits."""
+        decision = judge_replay(replay(run_dir, self.robot, motion), self.criteria, result.path_m)
+        result.sim2sim = decision.scores
+        if not decision.passed:
+            result.accepted, result.stop, result.reason = False, "export", decision.reason
 
 
 def _start_near_zero(runner: OnPolicyRunner) -> None:
@@ -321,11 +340,16 @@ def _plateaued(scores: list[float], window: int, min_gain: float) -> bool:
 
 
 def standing_errors(robot: Robot, motions: list[Motion], env_config: EnvConfig, device: str) -> list[dict[str, float]]:
-    """Each motion's errors when the robot stands still through it (PD about the default pose, nothing random)."""
-    still = replace(env_config.deterministic(), action_offset="default", cuda_graph=False, compile=False)
+    """Each motion's errors when the robot stands still through all of it (PD about the default pose, nothing
+    random, no terminations: cut short, a baseline would look closer to the reference than it is)."""
+    still = replace(
+        env_config.deterministic(), action_offset="default", terminations=NEVER_TERMINATE, cuda_graph=False,
+        compile=False,
+    )  # fmt: skip
     env = TrackingEnv(robot, motions, still, device)
     zero = lambda obs: torch.zeros(obs.shape[0], env.num_actions, device=env.device)  # noqa: E731
-    return [{k: ev.mean(k) for k in (*ERRORS, *PEAKS)} for ev in evaluate(env, [zero] * len(motions))]
+    names = (*ERRORS, *WORST_SECOND.values(), *PEAKS)
+    return [{k: ev.mean(k) for k in names} for ev in evaluate(env, [zero] * len(motions))]
 
 
 def _safe(name: str) -> str:

@@ -8,9 +8,9 @@ joints: [FL_hip_joint, FL_thigh_joint, FL_calf_joint,
          RL_hip_joint, RL_thigh_joint, RL_calf_joint,
          RR_hip_joint, RR_thigh_joint, RR_calf_joint]
 default_pose:
-  # The foot spheres (r 0.022) rest on the floor: Menagerie's "home" keyframe (0.27) sinks them 1.8 cm into it,
-  # and a simulated robot then stands elsewhere than its reference.
-  root_height: 0.288
+  # Where the simulated Go2 stands: its foot spheres (r 0.022) are soft contacts (solimp width 2.2 cm) that
+  # sink 1.3 cm into the floor under its weight. A reference standing higher is one no policy can match.
+  root_height: 0.275
   joints: [0.0, 0.9, -1.8, 0.0, 0.9, -1.8, 0.0, 0.9, -1.8, 0.0, 0.9, -1.8]
 feet:
   - {name: FL_foot, body: FL_calf, offset: [-0.002, 0.0, -0.213]}
@@ -28,7 +28,7 @@ motors:
   joint_velocity: [30.1, 30.1, 15.7]   # rad/s per (hip, thigh, calf): the velocity limits of Unitree's Go2 URDF
   max_jump_height_m: 0.4               # a full-torque push from a crouch lifts the root 25 cm; room for technique
 terminations:
-  anchor_height_m: 0.09                # half the 17.7 cm a collapsed Go2 (motors off) drops
+  anchor_height_m: 0.09                # half the 18.2 cm a collapsed Go2 (motors off) drops
   gravity: 0.18                        # 1 - cos 35°: the PD about the default pose comes back from 30° of roll, not 35°
   end_effector_height_m: 0.2           # feet and calves this far from their reference heights: half a leg
   anchor_position_m: 0.5               # the root half a metre from the reference's: lost (the Go2 is 0.7 m long)

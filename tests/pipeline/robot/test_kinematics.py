@@ -46,8 +46,9 @@ def test_landmarks_and_feet_are_body_points(go2):
     state = torch.as_tensor(go2.default_state())
     feet = fk.feet(state)
     assert feet.shape == (4, 3)
-    # The default pose (root at 0.288 m) rests the foot spheres on the floor: their centres a radius above it.
-    np.testing.assert_allclose(feet[:, 2].numpy(), go2.description.foot_radius, atol=0.001)
+    # The default pose stands where the simulated robot does: the foot spheres pressed ~1.3 cm into their soft
+    # contact with the floor (tests/pipeline/tracking/test_env.py measures it), centres still above the floor.
+    np.testing.assert_allclose(feet[:, 2].numpy(), go2.description.foot_radius - 0.0134, atol=0.001)
     assert (feet[:2, 0] > 0).all() and (feet[2:, 0] < 0).all()  # FL, FR in front; RL, RR behind
     assert (feet[[0, 2], 1] > 0).all() and (feet[[1, 3], 1] < 0).all()  # left legs at +y
     landmarks = fk.landmarks(state)

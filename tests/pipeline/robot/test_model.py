@@ -17,7 +17,7 @@ def test_go2_description_has_the_standard_layout(go2):
     d = go2.description
     assert d.joints[:3] == ("FL_hip_joint", "FL_thigh_joint", "FL_calf_joint")
     assert [j[:2] for j in d.joints[::3]] == ["FL", "FR", "RL", "RR"]
-    np.testing.assert_allclose(go2.default_state(), [0, 0, 0.288, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4])
+    np.testing.assert_allclose(go2.default_state(), [0, 0, 0.275, 1, 0, 0, 0, *[0.0, 0.9, -1.8] * 4])
     assert len(d.landmarks) >= 20
     kinds = {name.split("_", 1)[-1] for name in d.landmark_names}
     assert {"foot", "knee", "hip", "abduction"} <= kinds

@@ -25,6 +25,19 @@ def test_a_standing_reference_is_tracked_by_zero_actions(go2, standing):
     assert result.mpjpe_deg < 1.0 and result.mrpe_cm < 2.5 and result.mroe_deg < 1.0, result.summary()
 
 
+def test_the_simulated_robot_stands_at_its_default_root_height(go2, standing):
+    """The reference's standing height is the simulator's: its soft foot contacts sink the feet ~1.3 cm, and a
+    reference that stands higher (the foot spheres merely touching the floor) is one no policy can match."""
+    env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=1).deterministic())
+    env.reset_all()
+    for _ in range(50):
+        env.step(torch.zeros(1, env.num_actions))
+    root_z = float(env.sim.body_pos()[0, go2.anchor_index, 2])
+    assert root_z == pytest.approx(go2.description.default_pose.root_height, abs=0.002)
+    (still,) = evaluate(env, [_zero_policy])
+    assert still.mbpe_mm < 3.0 and still.mfpe_mm < 5.0, still.summary()  # no offset left to err by
+
+
 def test_without_the_trim_the_pd_sags_under_the_robots_weight(go2, standing):
     env = TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=1).deterministic())
     assert float(env.trim.abs().max()) > 0.1  # the calves sag ~8° at kp 40

@@ -7,6 +7,7 @@ import math
 import torch
 
 from pipeline import rotations as rot
+from pipeline.robot.description import TerminationLimits
 from pipeline.tracking import terms
 
 
@@ -85,12 +86,16 @@ def test_terminations_by_reason():
     feet = feet_ref.clone()
     feet[3, 1, 2] = 0.3  # a foot lifted 0.3 m
     end = torch.tensor([2])
-    reasons = terms.terminations(robot, ref, 0, feet, feet_ref, end, 0.25, 0.8, 0.25)
+    limits = TerminationLimits(anchor_height_m=0.25, gravity=0.8, end_effector_height_m=0.25, anchor_position_m=0.5)
+    reasons = terms.terminations(robot, ref, 0, feet, feet_ref, end, limits)
     assert reasons["anchor_height"].tolist() == [False, True, False, False]
+    assert reasons["anchor_position"].tolist() == [False, False, False, False]  # 0.3 m < 0.5 m
     assert reasons["orientation"].tolist() == [False, False, False, False]  # 1 - cos(1) = 0.46 < 0.8
     assert reasons["end_effector"].tolist() == [False, False, False, True]
     robot.quat[2, 0] = torch.tensor([math.cos(1.0), math.sin(1.0), 0, 0])  # rolled 2 rad: 1.42 off
-    assert terms.terminations(robot, ref, 0, feet, feet_ref, end, 0.25, 0.8, 0.25)["orientation"][2]
+    assert terms.terminations(robot, ref, 0, feet, feet_ref, end, limits)["orientation"][2]
+    robot.pos[0, 0, :2] += 0.6  # the root 0.6 m away from the reference's: lost
+    assert terms.terminations(robot, ref, 0, feet, feet_ref, end, limits)["anchor_position"].tolist()[0]
 
 
 def test_anchor_observation_is_identity_on_the_reference():
