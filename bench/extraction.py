@@ -6,11 +6,18 @@ MPJPE < 5°, root position < 3 cm):
   canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
 
     .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
+        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell]
+
+Both sets are rendered in the chosen look of the built-in Go2 (its meshes by default). ``swapped`` is the share of
+frames in view where a left/right leg pair came out exchanged. The variants are the robustness rows: the same clips
+after H.264 at 150 kbit/s, with motion blur, on a floor unlike any the keypoint data has (warm brown, no
+reflection), or with the shell's colour shifted towards yellow.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -19,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
+import imageio_ffmpeg
 import numpy as np
 import torch
 
@@ -28,11 +37,13 @@ from pipeline.extraction.extract import extract
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
+from pipeline.generation.video_io import read_video, write_mp4
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
 from pipeline.motion.formats.ai4animation import read_ai4animation
 from pipeline.motion.resample import resample
 from pipeline.prompts.grammar import GrammarProposer
+from pipeline.robot.description import APPEARANCES
 from pipeline.robot.model import load_robot
 
 MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
@@ -44,6 +55,58 @@ def errors(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:
         "root_pos_cm": float(100 * np.linalg.norm(estimate[:, :3] - truth[:, :3], axis=1).mean()),
         "root_rot_deg": float(np.degrees(rot.np_apply(rot.angle_between, estimate[:, 3:7], truth[:, 3:7]).mean())),
     }
+
+
+VARIANTS = ("clean", "h264", "blur", "floor", "shell")
+
+
+@contextlib.contextmanager
+def dressed(robot, variant: str):
+    """The robot's scene recoloured for the ``floor`` and ``shell`` variants while clips are filmed."""
+    m = robot.model
+    saved = (m.mat_rgba.copy(), m.mat_reflectance.copy(), m.mat_texid.copy())
+    floor = m.geom_matid[m.geom("floor").id]
+    if variant == "floor":
+        m.mat_rgba[floor] = [0.75, 0.5, 0.3, 1.0]
+        m.mat_reflectance[floor] = 0.0
+    elif variant == "shell":
+        robot_materials = [i for i in range(m.nmat) if i != floor]
+        m.mat_rgba[robot_materials, :3] *= [1.0, 0.85, 0.55]
+    try:
+        yield
+    finally:
+        m.mat_rgba[:], m.mat_reflectance[:], m.mat_texid[:] = saved
+
+
+def degrade_video(path: Path, variant: str, fps: float) -> None:
+    """The ``h264`` and ``blur`` variants, in place: same frames and rate, as the metadata says."""
+    if variant == "h264":
+        tmp = path.with_suffix(".low.mp4")
+        subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-y", "-i", str(path), "-c:v", "libx264",
+                        "-b:v", "150k", str(tmp)], check=True)  # fmt: skip
+        tmp.replace(path)
+    elif variant == "blur":
+        frames, _ = read_video(path)
+        kernel = np.zeros((9, 9), np.float32)
+        kernel[4] = 1 / 9  # a horizontal smear of 9 px: fast motion during the exposure
+        write_mp4((cv2.filter2D(f, -1, kernel) for f in frames), path, fps)
+
+
+SWAP_MARGIN_RAD = 0.5  # summed over a pair's six joints: below it the two legs are too alike to tell apart
+
+
+def swapped_share(estimate: np.ndarray, truth: np.ndarray) -> float:
+    """Frames where the front or the rear pair's legs fit the truth clearly better exchanged (left ↔ right, with
+    the abduction's sign mirrored) than as they are."""
+    mirror = np.array([-1.0, 1.0, 1.0])
+    legs_e, legs_t = estimate[:, 7:].reshape(-1, 4, 3), truth[:, 7:].reshape(-1, 4, 3)
+    swapped = np.zeros(len(estimate), dtype=bool)
+    for left, right in ((0, 1), (2, 3)):
+        kept = np.abs(legs_e[:, left] - legs_t[:, left]).sum(1) + np.abs(legs_e[:, right] - legs_t[:, right]).sum(1)
+        exchanged = (np.abs(legs_e[:, left] - mirror * legs_t[:, right]).sum(1)
+                     + np.abs(legs_e[:, right] - mirror * legs_t[:, left]).sum(1))  # fmt: skip
+        swapped |= exchanged + SWAP_MARGIN_RAD < kept
+    return float(swapped.mean())
 
 
 def with_lead_in(robot, clip: Motion, seconds: float = 0.5) -> tuple[Motion, int]:
@@ -75,6 +138,8 @@ def main() -> None:
     parser.add_argument("--clips", type=int, default=4)
     parser.add_argument("--mocap-clips", type=int, default=None, help="how many mocap clips (default: all)")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--look", choices=APPEARANCES, default=None, help="the Go2's look (default: its description's)")
+    parser.add_argument("--variant", choices=VARIANTS, default="clean")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
@@ -83,7 +148,8 @@ def main() -> None:
         f"machine: {platform.node()} ({os.cpu_count()} CPUs, GPU {gpu}), device {args.device}, commit {commit}, "
         f"model {args.model}"
     )
-    robot = load_robot("go2")
+    robot = load_robot("go2", appearance=args.look)
+    print(f"look: {robot.description.appearance}, variant: {args.variant}")
     detector = KeypointDetector(args.model, device=args.device)
     settings = FitSettings()
     rows = []
@@ -104,21 +170,24 @@ def main() -> None:
             "mean_px": float(px.mean()),
             "max_px": float(px.max()),
             **errors(result.fit.frame_states[keep], truth.states[keep]),
+            "swapped": swapped_share(result.fit.frame_states[keep], truth.states[keep]),
         }
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, dressed(robot, args.variant):
         generator = SimGenerator(robot)
         for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
             out = Path(tmp) / f"gen{i}"
             made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, out)
+            degrade_video(made.video, args.variant, made.meta.fps)
             (truth,) = read_motions(made.truth)
             rows.append(measure(f"sim: {proposal.text[:48]}", made, truth, 0))
         for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
             clip = resample(read_ai4animation(path), 24.0)
             motion, lead = with_lead_in(robot, clip)
             made = film(robot, motion, robot.canonical_camera, Path(tmp) / path.stem)
+            degrade_video(made.video, args.variant, made.meta.fps)
             rows.append(measure(f"mocap: {path.stem}", made, motion, lead))
-    keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "seconds"]
+    keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
     print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:
         print(f"{r['clip']:52s} {r['frames']:4d} {r['in_view']:7d} " + " ".join(f"{r[k]:12.2f}" for k in keys))
@@ -128,7 +197,12 @@ def main() -> None:
     print(f"{'overall (mean of clips)':52s} {'':12s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
     print(f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f}")
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "overall": overall, "seconds_per_240": per240}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {"look": robot.description.appearance, "rows": rows, "overall": overall, "seconds_per_240": per240},
+                indent=2,
+            )
+        )
 
 
 if __name__ == "__main__":

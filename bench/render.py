@@ -1,6 +1,6 @@
 """Rendering figures (printed): seconds for a 240-frame 832×480 clip end to end, and render fps.
 
-.venv/bin/python bench/render.py [--frames 240]
+.venv/bin/python bench/render.py [--frames 240] [--look mesh|primitive]
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from pipeline.generation.render import SceneRenderer
 from pipeline.generation.video_io import write_mp4
 from pipeline.motion.resample import resample
 from pipeline.prompts.proposal import parse_prompt
+from pipeline.robot.description import APPEARANCES
 from pipeline.robot.model import load_robot
 
 PROMPT = "dance twice, then spin around to the left"  # ≈ 10 s: 240 frames at 24 fps
@@ -28,10 +29,12 @@ PROMPT = "dance twice, then spin around to the left"  # ≈ 10 s: 240 frames at 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--frames", type=int, default=240)
+    parser.add_argument("--look", choices=APPEARANCES, default=None, help="the Go2's look (default: its description's)")
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     print(f"machine: {platform.node()} ({os.cpu_count()} CPUs), MUJOCO_GL={os.environ['MUJOCO_GL']}, commit {commit}")
-    robot = load_robot("go2")
+    robot = load_robot("go2", appearance=args.look)
+    print(f"look: {robot.description.appearance}")
     t0 = time.perf_counter()
     motion = Choreographer(robot)(parse_prompt(PROMPT), seed=0).motion
     t_chor = time.perf_counter() - t0

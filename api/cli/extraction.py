@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -23,7 +24,8 @@ from pipeline.extraction.keypoints import (
 from pipeline.extraction.synthetic import SynthSettings, make_dataset
 from pipeline.generation.video_io import VideoError, VideoMeta
 from pipeline.motion.formats.native import write_native
-from pipeline.robot.model import load_robot
+from pipeline.robot.camera import Camera
+from pipeline.robot.model import Robot, load_robot
 
 keypoints_app = typer.Typer(help="The keypoint model: training data and training.", no_args_is_help=True)
 console = Console()
@@ -79,10 +81,39 @@ def train_command(
     console.print(f"wrote {final}")
 
 
+def _video_meta(video: Path, camera: Path | None, robot: Robot) -> VideoMeta:
+    """A clip's own metadata (ours carry it beside them), else the video as it is, filmed by the named camera or
+    the canonical one."""
+    beside = video.with_suffix(".json")
+    if camera is None:
+        return (
+            VideoMeta.read(beside)
+            if beside.exists()
+            else VideoMeta.of_video(video, robot.canonical_camera, robot.description.name)
+        )
+    try:
+        data = json.loads(camera.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise VideoError(f"{camera}: unreadable camera JSON: {exc}") from exc
+    if isinstance(data, dict) and "camera" in data:
+        return VideoMeta.read(camera)
+    try:
+        filming = Camera.from_dict(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise VideoError(f"{camera}: not a camera (width, height, fovy, position, rotation): {exc}") from exc
+    return VideoMeta.of_video(video, filming, robot.description.name)
+
+
 def extract(
-    video: Annotated[Path, typer.Argument(help="An mp4 from a generator")],
+    video: Annotated[Path, typer.Argument(help="An mp4: from our generators, a video model elsewhere or a camera")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Motion file to write (.npz)")] = Path("motion.npz"),
-    camera: Annotated[Path | None, typer.Option(help="Video metadata JSON (default: VIDEO with .json)")] = None,
+    camera: Annotated[
+        Path | None,
+        typer.Option(
+            help="The camera: a camera JSON (width, height, fovy, position, rotation) or a clip's metadata JSON. "
+            "Default: VIDEO with .json where there is one, else the robot's canonical camera at the video's size"
+        ),
+    ] = None,
     model: Annotated[
         Path, typer.Option(help="Keypoint model checkpoint (default: the built-in one)")
     ] = DEFAULT_CHECKPOINT,
@@ -93,7 +124,7 @@ def extract(
     """Recover the 3D trajectory of a video, write it and its fit, and print the reprojection error summary."""
     robot = load_robot("go2")
     try:
-        meta = VideoMeta.read(camera or video.with_suffix(".json"))
+        meta = _video_meta(video, camera, robot)
         if not model.exists():
             raise VideoError(f"no keypoint model at {model}: train one with `unimo keypoints train`")
         result = run_extraction(robot, KeypointDetector(model), video, meta)

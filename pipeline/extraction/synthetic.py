@@ -1,13 +1,16 @@
 """Keypoint training data the project makes itself: renders with known 2D landmarks and visibility.
 
 Poses mix uniform joint-limit samples with frames of choreographed behaviours; the camera jitters
-around the canonical view; light, floor and robot colours are randomised. Each sample is a top-down
+around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
+What a video model may draw is randomised: the robot's look (a built-in robot is rendered with its meshes
+or its primitives), light, floor and shell colours, light direction, floor reflection, and the image's
+defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes). Each sample is a top-down
 crop around the robot (as the keypoint model sees it at inference), stored as a JPEG, with landmark
-pixels in crop coordinates, visibility (inside the image and not hidden by another body, from a
-segmentation render) and the crop box in the full frame.
+pixels in crop coordinates, visibility (inside the image, not hidden by another body, from a
+segmentation render, nor by an occluding shape) and the crop box in the full frame.
 
 Layout on disk: ``images/000000.jpg …``, ``annotations.npz`` (keypoints (N, K, 2), visible (N, K),
-boxes (N, 4)), ``info.json`` (landmark names, crop size, robot, seed, counts).
+boxes (N, 4)), ``info.json`` (landmark names, crop size, robot, seed, counts, each sample's camera and look).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from pipeline.generation.choreography import Choreographer
 from pipeline.generation.render import SceneRenderer
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.camera import Camera
-from pipeline.robot.description import CameraSpec
+from pipeline.robot.description import APPEARANCES, CameraSpec
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
 
@@ -41,6 +44,8 @@ class SynthSettings:
     crop: int = CROP
     choreographed_share: float = 0.6  # the rest: joints uniform inside their limits
     padding: tuple[float, float] = (1.15, 1.5)  # crop side = box side × this
+    mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
+    defect_share: float = 0.5  # samples given one or more image defects
 
 
 def crop_box(points: np.ndarray, scale: float, center_jitter: np.ndarray | None = None) -> np.ndarray:
@@ -60,20 +65,68 @@ def crop_image(image: np.ndarray, box: np.ndarray, size: int) -> np.ndarray:
 
 
 class _Randomiser:
-    """Light, floor and robot colours: changed in place on the model, restored with reset()."""
+    """Light, floor and robot colours and the floor's reflection: changed in place on the model, restored with
+    reset(). Shell tints range from the real Go2's grey and silver to near white and dark grey."""
 
     def __init__(self, model: mujoco.MjModel, rng: np.random.Generator):
         self.model, self.rng = model, rng
-        self.saved = (model.light_diffuse.copy(), model.mat_rgba.copy())
+        self.saved = (model.light_diffuse.copy(), model.light_dir.copy(), model.mat_rgba.copy(),
+                      model.mat_reflectance.copy())  # fmt: skip
 
     def apply(self) -> None:
         m, rng = self.model, self.rng
-        m.light_diffuse[:] = self.saved[0] * rng.uniform(0.6, 1.4, size=(m.nlight, 1))
-        tint = rng.uniform(0.8, 1.2, size=(m.nmat, 3))
-        m.mat_rgba[:, :3] = np.clip(self.saved[1][:, :3] * tint, 0, 1)
+        m.light_diffuse[:] = self.saved[0] * rng.uniform(0.5, 1.5, size=(m.nlight, 1)) * rng.uniform(0.85, 1.15, 3)
+        direction = self.saved[1] + rng.normal(scale=0.35, size=self.saved[1].shape)
+        m.light_dir[:] = direction / np.linalg.norm(direction, axis=1, keepdims=True)
+        tint = rng.uniform(0.92, 1.08, size=(m.nmat, 3)) * rng.uniform(0.6, 1.15, size=(m.nmat, 1))
+        m.mat_rgba[:, :3] = np.clip(self.saved[2][:, :3] * tint, 0, 1)
+        m.mat_reflectance[:] = self.saved[3] * rng.choice([0.0, 1.0, 1.5], size=m.nmat)
 
     def reset(self) -> None:
-        self.model.light_diffuse[:], self.model.mat_rgba[:] = self.saved[0], self.saved[1]
+        m = self.model
+        m.light_diffuse[:], m.light_dir[:], m.mat_rgba[:], m.mat_reflectance[:] = self.saved
+
+
+DEFECTS = ("motion", "defocus", "noise", "jpeg", "occlude")
+
+
+def degrade(
+    image: np.ndarray, pixels: np.ndarray, rng: np.random.Generator, kinds: tuple[str, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A video's defects on a rendered frame (``kinds``, default one or two of ``DEFECTS`` at random); returns it
+    and which landmarks stay unoccluded. Motion blur, defocus, sensor noise, JPEG artefacts and an occluding shape
+    over part of the robot."""
+    out = image.copy()
+    unoccluded = np.ones(len(pixels), dtype=bool)
+    if kinds is None:
+        kinds = tuple(rng.choice(DEFECTS, size=rng.integers(1, 3), replace=False))
+    for kind in kinds:
+        if kind == "motion":
+            length = int(rng.integers(3, 12))
+            kernel = np.zeros((length, length), np.float32)
+            kernel[length // 2] = 1.0 / length
+            turn = cv2.getRotationMatrix2D((length / 2 - 0.5, length / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
+            kernel = cv2.warpAffine(kernel, turn, (length, length))
+            out = cv2.filter2D(out, -1, kernel / max(kernel.sum(), 1e-6))
+        elif kind == "defocus":
+            out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.8, 2.5)))
+        elif kind == "noise":
+            out = np.clip(out + rng.normal(scale=rng.uniform(3, 12), size=out.shape), 0, 255).astype(np.uint8)
+        elif kind == "jpeg":
+            _, data = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(15, 60))])
+            out = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        else:
+            lo, hi = pixels.min(axis=0), pixels.max(axis=0)
+            center = lo + rng.uniform(0, 1, 2) * (hi - lo)
+            axes = (hi - lo).max() * rng.uniform(0.08, 0.25, 2)
+            mask = np.zeros(out.shape[:2], np.uint8)
+            cv2.ellipse(mask, (int(center[0]), int(center[1])), (int(axes[0]), int(axes[1])),
+                        float(rng.uniform(0, 180)), 0, 360, 1, -1)  # fmt: skip
+            out[mask.astype(bool)] = rng.integers(0, 256, 3)
+            inside = (pixels >= 0).all(-1) & (pixels[:, 0] < mask.shape[1]) & (pixels[:, 1] < mask.shape[0])
+            xy = np.clip(pixels.astype(int), 0, [mask.shape[1] - 1, mask.shape[0] - 1])
+            unoccluded &= ~(inside & mask[xy[:, 1], xy[:, 0]].astype(bool))
+    return out, unoccluded
 
 
 def visibility(robot: Robot, renderer: SceneRenderer, state: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -90,6 +143,7 @@ def visibility(robot: Robot, renderer: SceneRenderer, state: np.ndarray, pixels:
         geoms = window[window[:, 1] == int(mujoco.mjtObj.mjOBJ_GEOM), 0]
         body = m.body(robot.description.landmarks[k].body).id
         near = {body, int(m.body_parentid[body])} | {b for b in range(m.nbody) if m.body_parentid[b] == body}
+        near.discard(0)  # the world body: its floor is not a landmark on the root body
         visible[k] = any(int(m.geom_bodyid[g]) in near for g in geoms if g >= 0)
     return visible
 
@@ -109,16 +163,22 @@ def make_dataset(
     keypoints = np.zeros((settings.count, len(robot.description.landmarks), 2), dtype=np.float32)
     visible = np.zeros(keypoints.shape[:2], dtype=bool)
     boxes = np.zeros((settings.count, 4), dtype=np.float32)
-    cameras = []
-    renderer = SceneRenderer(robot, _jittered(spec, rng))
-    randomiser = _Randomiser(renderer.model, rng)
+    cameras, looks = [], []
+    renderers = {look: SceneRenderer(robot.with_appearance(look), _jittered(spec, rng)) for look in _looks(robot)}
+    randomisers = {look: _Randomiser(r.model, rng) for look, r in renderers.items()}
     for i, state in enumerate(poses):
+        look = _pick_look(robot, settings, rng)
+        renderer, randomiser = renderers[look], randomisers[look]
         camera = _jittered(spec, rng)
         renderer.set_camera(camera)
         randomiser.apply()
         image = renderer.render(state)
+        randomiser.reset()
         pixels = camera.project_np(fk.landmarks(torch.tensor(state)).numpy())
         seen = visibility(robot, renderer, state, pixels)
+        if rng.random() < settings.defect_share:
+            image, unoccluded = degrade(image, pixels, rng)
+            seen &= unoccluded
         box = crop_box(pixels, rng.uniform(*settings.padding), rng.normal(scale=6, size=2))
         crop = crop_image(image, box, settings.crop)
         cv2.imwrite(str(out_dir / "images" / f"{i:06d}.jpg"), crop[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
@@ -127,10 +187,11 @@ def make_dataset(
         visible[i] = seen & inside
         boxes[i] = box
         cameras.append(camera.to_dict())
+        looks.append(look)
         if progress is not None:
             progress(i + 1, settings.count)
-    randomiser.reset()
-    renderer.close()
+    for renderer in renderers.values():
+        renderer.close()
     np.savez_compressed(
         out_dir / "annotations.npz", keypoints=keypoints, visible=visible, boxes=boxes, states=poses.astype(np.float32)
     )
@@ -142,20 +203,40 @@ def make_dataset(
         "crop": settings.crop,
         "settings": asdict(settings),
         "cameras": cameras,
+        "looks": looks,
     }
     (out_dir / "info.json").write_text(json.dumps(info))
     return out_dir
 
 
+def _looks(robot: Robot) -> tuple[str, ...]:
+    return APPEARANCES if robot.builtin else (robot.description.appearance,)
+
+
+def _pick_look(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> str:
+    looks = _looks(robot)
+    if len(looks) == 1:
+        return looks[0]
+    return "mesh" if rng.random() < settings.mesh_share else "primitive"
+
+
+TRUNCATED_SHARE = 0.1  # views aimed off the robot, so that part of it leaves the frame
+
+
 def _jittered(spec: CameraSpec, rng: np.random.Generator) -> Camera:
-    """A camera near the canonical one: the views the keypoint model must handle."""
+    """A camera near the canonical one, with another focal length: the views the keypoint model must handle;
+    now and then aimed aside, so that the robot is cut by the frame's edge."""
+    lookat = np.asarray(spec.lookat) + rng.normal(scale=[0.08, 0.08, 0.03])
+    if rng.random() < TRUNCATED_SHARE:
+        lookat[:2] += rng.choice([-1, 1], 2) * rng.uniform(0.25, 0.45, 2)
     return Camera.from_spec(
         replace(
             spec,
             azimuth=spec.azimuth + float(rng.uniform(-25, 25)),
             elevation=float(np.clip(spec.elevation + rng.uniform(-12, 10), -45, -3)),
             distance=spec.distance * float(rng.uniform(0.8, 1.3)),
-            lookat=tuple(float(x) for x in np.asarray(spec.lookat) + rng.normal(scale=[0.08, 0.08, 0.03])),
+            fovy=spec.fovy * float(rng.uniform(0.85, 1.2)),
+            lookat=tuple(float(x) for x in lookat),
         )
     )
 

@@ -44,6 +44,16 @@ class VideoMeta:
     def camera_model(self) -> Camera:
         return Camera.from_dict(self.camera)
 
+    @staticmethod
+    def of_video(path: str | Path, camera: Camera, robot: str, prompt: str = "") -> VideoMeta:
+        """The metadata of a clip we did not make: its own resolution, fps and frame count, filmed by ``camera``
+        (its pose and vertical field of view, at the video's resolution)."""
+        frames, fps = read_video(path)
+        height, width = frames.shape[1:3]
+        at_size = Camera(width, height, camera.fovy, camera.position, camera.rotation)
+        return VideoMeta.filmed(at_size, fps, len(frames), seed=0, prompt={"text": prompt}, generator="external",
+                                robot=robot, extra={"source": str(path)})  # fmt: skip
+
     def write(self, path: str | Path) -> Path:
         path = Path(path)
         path.write_text(json.dumps(asdict(self), indent=2, sort_keys=True))

@@ -2,8 +2,10 @@
 
 A description names the 12 actuated joints in qpos order (FL, FR, RL, RR × hip, thigh, calf), the
 anchor (root) body, the feet, the default standing pose, tracking PD gains, the 2D-keypoint
-landmarks and the canonical camera. It is a small YAML file; the built-in ones live beside this
-module. Joint limits are read from the model itself (see :mod:`pipeline.robot.model`).
+landmarks, the canonical camera and, for a built-in model, its look (``appearance``: ``mesh``, the real
+robot's visual meshes, or ``primitive``; models loaded from MJCF/URDF render their own meshes). It is a
+small YAML file; the built-in ones live beside this module. Joint limits are read from the model itself
+(see :mod:`pipeline.robot.model`).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import pydantic
 import yaml
@@ -19,6 +22,8 @@ from pydantic import ConfigDict
 DESCRIPTIONS_DIR = Path(__file__).parent / "descriptions"
 NUM_JOINTS = 12
 LEG_ORDER = ("FL", "FR", "RL", "RR")
+Appearance = Literal["mesh", "primitive"]
+APPEARANCES: tuple[Appearance, ...] = ("mesh", "primitive")
 
 
 class DescriptionError(ValueError):
@@ -146,6 +151,7 @@ class RobotDescription:
     motors: MotorLimits
     terminations: TerminationLimits
     foot_radius: float = 0.0
+    appearance: Appearance = "mesh"  # a built-in model's look
     # Directory the description was read from; relative model paths resolve against it.
     base_dir: str = field(default="", compare=False)
 
@@ -161,6 +167,10 @@ class RobotDescription:
             raise ValueError("landmark names must be unique")
         if len(self.landmarks) < 4:
             raise ValueError("at least 4 landmarks are needed")
+        if self.appearance != "mesh" and not self.model.startswith("builtin:"):
+            raise ValueError(
+                f"appearance {self.appearance!r} is a built-in model's; {self.model} renders its own meshes"
+            )
 
     @property
     def landmark_names(self) -> tuple[str, ...]:

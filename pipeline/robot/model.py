@@ -7,7 +7,7 @@ whose qpos lists those joints in another order, :meth:`Robot.state_to_qpos` maps
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -18,6 +18,7 @@ from pipeline.robot import scene
 from pipeline.robot.camera import Camera
 from pipeline.robot.description import (
     NUM_JOINTS,
+    Appearance,
     BodyPoint,
     DescriptionError,
     RobotDescription,
@@ -30,10 +31,10 @@ STATE_DIM = 7 + NUM_JOINTS
 _BUILTIN_MODELS = {"go2": build_go2_spec}
 
 
-def _builtin_spec(name: str) -> mujoco.MjSpec:
+def _builtin_spec(name: str, appearance: Appearance) -> mujoco.MjSpec:
     if name not in _BUILTIN_MODELS:
         raise DescriptionError(f"unknown built-in model {name!r}; known: {sorted(_BUILTIN_MODELS)}")
-    return _BUILTIN_MODELS[name]()
+    return _BUILTIN_MODELS[name](appearance)
 
 
 def _ensure_free_root(spec: mujoco.MjSpec, anchor: str) -> None:
@@ -51,11 +52,11 @@ def _ensure_free_root(spec: mujoco.MjSpec, anchor: str) -> None:
     body.add_freejoint(name="root")
 
 
-def load_spec(description: RobotDescription, model_path: str | Path | None = None) -> mujoco.MjSpec:
+def load_spec(description: RobotDescription) -> mujoco.MjSpec:
     """The robot's MJCF/URDF (or built-in model) as a spec, with a floating base."""
-    path = Path(model_path) if model_path is not None else description.model_path()
+    path = description.model_path()
     if path is None:
-        spec = _builtin_spec(description.model.removeprefix("builtin:"))
+        spec = _builtin_spec(description.model.removeprefix("builtin:"), description.appearance)
     else:
         if not path.exists():
             raise DescriptionError(f"robot model {path} does not exist")
@@ -114,6 +115,20 @@ class Robot:
             body = int(self.model.body_parentid[body])
         return body == root
 
+    @property
+    def builtin(self) -> bool:
+        return self.description.model.startswith("builtin:")
+
+    def with_appearance(self, appearance: Appearance) -> Robot:
+        """The same robot in another look (a built-in model's; the physics is the same)."""
+        if appearance == self.description.appearance:
+            return self
+        try:
+            description = replace(self.description, appearance=appearance)
+        except ValueError as exc:
+            raise DescriptionError(str(exc)) from exc
+        return _build(description)
+
     # --- state ↔ qpos --------------------------------------------------------------------------
     def state_to_qpos(self, state: np.ndarray) -> np.ndarray:
         state = np.asarray(state, dtype=np.float64)
@@ -151,13 +166,30 @@ class Robot:
         return data
 
 
-def load_robot(name_or_path: str | Path = "go2", model_path: str | Path | None = None) -> Robot:
-    """Load a robot: a built-in name (``go2``) or a description YAML, optionally with another model.
+def load_robot(
+    name_or_path: str | Path = "go2", model_path: str | Path | None = None, appearance: Appearance | None = None
+) -> Robot:
+    """Load a robot: a built-in name (``go2``) or a description YAML, optionally with another model or, for a
+    built-in model, another look than its description's.
 
     ``load_robot("go2", model_path="../shared/assets/unitree_go2/scene.xml")`` loads Menagerie's Go2
-    with the built-in description.
+    with the built-in description; ``load_robot("go2", appearance="primitive")`` the primitive-geometry Go2.
     """
     description = load_description(name_or_path)
-    spec = load_spec(description, model_path)
+    changes: dict[str, str] = {}
+    if model_path is not None:  # the description then names the model it is used with
+        changes["model"] = str(Path(model_path).resolve())
+    if appearance is not None:
+        changes["appearance"] = appearance
+    if changes:
+        try:
+            description = replace(description, **changes)
+        except ValueError as exc:
+            raise DescriptionError(str(exc)) from exc
+    return _build(description)
+
+
+def _build(description: RobotDescription) -> Robot:
+    spec = load_spec(description)
     scene.decorate(spec, description)
     return Robot(description, spec)

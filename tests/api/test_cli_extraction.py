@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from api.cli.main import app
@@ -37,8 +38,44 @@ def test_data_train_and_extract(tmp_path):
     assert motion.fps == 50.0 and motion.meta["source"].endswith("video.mp4")
 
 
-def test_extract_without_a_model_or_metadata_fails_clearly(tmp_path):
+def test_a_video_we_did_not_make_is_extracted_at_its_own_size_and_rate(tmp_path):
+    """No metadata beside it: the canonical camera at the video's resolution; or the camera a JSON names."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    clip = tmp_path / "clip"
+    assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
+    theirs = tmp_path / "theirs.mp4"  # as another video model might hand it over: another size and frame rate
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-i", str(clip / "video.mp4"),
+                    "-vf", "scale=624:360", "-r", "30", "-c:v", "libx264", str(theirs)], check=True)  # fmt: skip
+    out = tmp_path / "motion.npz"
+    result = runner.invoke(app, ["extract", str(theirs), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    mean_px = float(result.stdout.split("reprojection mean")[1].split("px")[0])
+    assert mean_px < 20 * 624 / 832, result.stdout  # the geometric gate's limit, at this size
+    (motion,) = read_motions(out)
+    assert motion.fps == 50.0 and motion.duration == pytest.approx(
+        json.loads((clip / "video.json").read_text())["num_frames"] / 24, abs=0.1
+    )
+
+    camera = json.loads((clip / "video.json").read_text())["camera"]
+    camera_file = tmp_path / "cam.json"
+    camera_file.write_text(json.dumps({k: camera[k] for k in ("width", "height", "fovy", "position", "rotation")}))
+    result = runner.invoke(app, ["extract", str(theirs), "--camera", str(camera_file), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+
+
+def test_extract_of_a_broken_video_or_camera_or_without_a_model_fails_clearly(tmp_path):
     video = tmp_path / "v.mp4"
     video.write_bytes(b"")
-    result = runner.invoke(app, ["extract", str(video), "--model", str(tmp_path / "none.pt")])
-    assert result.exit_code == 1 and "metadata" in result.stderr
+    result = runner.invoke(app, ["extract", str(video)])
+    assert result.exit_code == 1 and "unreadable video" in result.stderr
+    camera = tmp_path / "cam.json"
+    camera.write_text(json.dumps({"width": 832}))
+    result = runner.invoke(app, ["extract", str(video), "--camera", str(camera)])
+    assert result.exit_code == 1 and "not a camera" in result.stderr
+    clip = tmp_path / "clip"
+    assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
+    result = runner.invoke(app, ["extract", str(clip / "video.mp4"), "--model", str(tmp_path / "none.pt")])
+    assert result.exit_code == 1 and "no keypoint model" in result.stderr

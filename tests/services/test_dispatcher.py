@@ -220,7 +220,8 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
 
     beats = tmp_path / "beats"
     beats.mkdir()
-    specs = [replace(SPECS[0], max_duration_s=4.0), *SPECS[1:]]  # a worker's start takes a second or two
+    # A worker's start takes a second or two, several on a loaded 2-core machine: the limit leaves room for it.
+    specs = [replace(SPECS[0], max_duration_s=8.0), *SPECS[1:]]
     batch_id = _submit(db, ["forever 1", "forever 2"], {"generating": {"sleep": 600, "heartbeat_dir": str(beats)}})
     dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=2), acceptor=DatasetAcceptor(*stores))
     try:
@@ -230,7 +231,7 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
     with db.session() as s:
         motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
         assert [m.state for m in motions] == ["failed", "failed"]
-        assert all("ran longer than its 4 s limit" in m.reason for m in motions)
+        assert all("ran longer than its 8 s limit" in m.reason for m in motions)
     before = _beating(beats)
     time.sleep(1.0)
     assert len(before) == 4 and _beating(beats) == before  # every try's process was stopped, not left running

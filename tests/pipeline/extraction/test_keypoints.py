@@ -3,6 +3,7 @@ learns, checkpoints that carry their landmark set, inference that follows a clip
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -17,7 +18,7 @@ from pipeline.extraction.keypoints import (
     target_heatmaps,
     train,
 )
-from pipeline.extraction.synthetic import SynthSettings, make_dataset
+from pipeline.extraction.synthetic import DEFECTS, SynthSettings, degrade, make_dataset
 
 TINY = dict(widths=(8, 16, 32, 64), blocks=(1, 1, 1, 1), head=32)
 
@@ -33,12 +34,44 @@ def test_the_dataset_labels_every_landmark_with_visibility(go2, dataset_dir):
     assert data.keypoints.shape == (48, len(go2.description.landmarks), 2)
     assert data.info["landmarks"] == list(go2.description.landmark_names)
     assert 0.5 < data.visible.mean() < 0.98  # most landmarks are seen, some are hidden by the body
-    # A visible landmark sits on the robot, not on the grey floor: the crop is not floor-coloured there.
-    pixels = data.keypoints.round().astype(int).clip(0, 127)
+    # A visible landmark, mapped from its crop back into the frame, lies on the robot in a fresh render of the
+    # sample's pose, camera and look (colours and defects aside: they are random).
+    from pipeline.generation.render import SceneRenderer
+    from pipeline.robot.camera import Camera
+
+    annotations = np.load(dataset_dir / "annotations.npz")
     for i in range(8):
-        for k in np.flatnonzero(data.visible[i])[:5]:
-            r, g, b = data.images[i, pixels[i, k, 1], pixels[i, k, 0]].astype(int)
-            assert not (abs(r - g) < 12 and abs(g - b) < 14 and 70 < r < 125), (i, k)
+        robot = go2.with_appearance(data.info["looks"][i])
+        with SceneRenderer(robot, Camera.from_dict(data.info["cameras"][i])) as renderer:
+            seg = renderer.segment(annotations["states"][i].astype(np.float64))
+        on_robot = {g for g in range(robot.model.ngeom) if robot.model.geom_bodyid[g] in set(robot.body_ids)}
+        x0, y0, side, _ = annotations["boxes"][i]
+        frame_px = data.keypoints[i] * side / 128 + [x0, y0]
+        for k in np.flatnonzero(data.visible[i]):
+            u, v = frame_px[k].astype(int)
+            window = seg[max(v - 2, 0) : v + 3, max(u - 2, 0) : u + 3].reshape(-1, 2)
+            assert set(window[window[:, 1] == mujoco.mjtObj.mjOBJ_GEOM, 0].tolist()) & on_robot, (i, k)
+
+
+def test_the_dataset_shows_both_looks_of_a_built_in_robot(dataset_dir):
+    looks = KeypointDataset(dataset_dir).info["looks"]
+    assert len(looks) == 48 and set(looks) == {"mesh", "primitive"}
+    assert 0.4 < looks.count("mesh") / 48 < 0.8  # SynthSettings.mesh_share of them: the real robot's look
+
+
+@pytest.mark.parametrize("kind", DEFECTS)
+def test_each_defect_changes_the_frame_and_an_occluder_hides_what_it_covers(kind):
+    rng = np.random.default_rng(3)
+    image = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    image[40:80, 50:110] = 200  # "the robot"
+    pixels = np.stack(np.meshgrid(np.arange(52, 110, 4), np.arange(42, 80, 4)), -1).reshape(-1, 2).astype(float)
+    out, unoccluded = degrade(image, pixels, rng, kinds=(kind,))
+    assert out.shape == image.shape and out.dtype == np.uint8 and (out != image).any()
+    if kind == "occlude":
+        covered = (out[pixels[:, 1].astype(int), pixels[:, 0].astype(int)] != image[40, 50]).any(-1)
+        assert not unoccluded.all() and (unoccluded == ~covered).all()
+    else:
+        assert unoccluded.all()
 
 
 def test_decode_finds_subpixel_peaks():

@@ -1,12 +1,18 @@
-"""Robot descriptions and model loading: built-in Go2, Menagerie's Go2, URDF, and clear errors."""
+"""Robot descriptions and model loading: built-in Go2 (mesh and primitive looks), Menagerie's Go2, URDF, and
+clear errors."""
 
 from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+import pipeline
 from pipeline.robot.description import DESCRIPTIONS_DIR, DescriptionError, load_description
+from pipeline.robot.go2 import MESH_DIR
 from pipeline.robot.kinematics import mujoco_body_poses
 from pipeline.robot.model import load_robot
 from pipeline.robot.urdf import to_urdf
@@ -32,8 +38,56 @@ def test_builtin_go2_needs_no_file_outside_the_repo(go2):
     assert m.body_subtreemass[go2.body_ids[0]] == pytest.approx(15.2, abs=0.3)  # the Go2 weighs ~15 kg
     np.testing.assert_allclose(go2.joint_limits[:3], [[-1.0472, 1.0472], [-1.5708, 3.4907], [-2.7227, -0.83776]])
     np.testing.assert_allclose(go2.joint_limits[7], [-0.5236, 4.5379])  # rear thigh
-    assert m.nmesh == 0  # primitive geometry only
     assert "canonical" in [m.camera(i).name for i in range(m.ncam)]
+    # Its look is the real robot's meshes, vendored with their licence and notice.
+    assert go2.description.appearance == "mesh" and m.nmesh == 16
+    assert {"LICENSE", "NOTICE"} <= {p.name for p in MESH_DIR.iterdir()}
+    assert MESH_DIR.is_relative_to(Path(pipeline.__file__).parent)
+    assert sum(p.stat().st_size for p in MESH_DIR.iterdir()) < 5e6
+
+
+def _visual_meshes(robot) -> dict[tuple[str, str], np.ndarray]:
+    """(body, mesh) → world bounding box (2, 3) of that visual mesh's vertices, in the default pose."""
+    import mujoco
+
+    m, data = robot.model, robot.new_data()
+    mujoco.mj_forward(m, data)
+    out = {}
+    for g in range(m.ngeom):
+        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        mesh = m.geom_dataid[g]
+        local = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+        world = data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T
+        out[(m.body(m.geom_bodyid[g]).name, m.mesh(mesh).name)] = np.stack([world.min(0), world.max(0)])
+    return out
+
+
+def test_the_mesh_look_draws_menageries_meshes_where_menagerie_does(go2, menagerie_go2):
+    ours, theirs = _visual_meshes(go2), _visual_meshes(menagerie_go2)
+    assert sorted(ours) == sorted(theirs)
+    for key, box in ours.items():  # ours are decimated further: the same extents within 2 mm
+        np.testing.assert_allclose(box, theirs[key], atol=2e-3, err_msg=str(key))
+
+
+def test_the_primitive_look_is_selectable_and_simulates_the_same(go2):
+    primitive = load_robot("go2", appearance="primitive")
+    assert primitive.model.nmesh == 0 and go2.with_appearance("primitive").model.nmesh == 0
+    assert _collision_primitives(primitive) == _collision_primitives(go2)
+    np.testing.assert_allclose(primitive.model.body_mass, go2.model.body_mass)
+    np.testing.assert_allclose(primitive.model.body_inertia, go2.model.body_inertia)
+
+
+def test_a_look_belongs_to_built_in_models(menagerie_go2, tmp_path):
+    with pytest.raises(DescriptionError, match="renders its own meshes"):
+        load_robot("go2", model_path=MENAGERIE_GO2, appearance="primitive")
+    with pytest.raises(DescriptionError, match="renders its own meshes"):
+        menagerie_go2.with_appearance("primitive")
+    data = yaml.safe_load((DESCRIPTIONS_DIR / "go2.yaml").read_text()) | {"appearance": "cartoon"}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(DescriptionError, match="appearance"):
+        load_description(path)
 
 
 def test_default_pose_is_inside_limits_and_collision_free(go2):
@@ -61,7 +115,8 @@ def _collision_primitives(robot) -> list[tuple]:
 
 
 def test_menagerie_go2_loads_with_the_same_description(menagerie_go2, go2):
-    assert menagerie_go2.description == go2.description
+    assert menagerie_go2.description.model == str(MENAGERIE_GO2.resolve())  # it names the model it is used with
+    assert replace(menagerie_go2.description, model=go2.description.model) == go2.description
     assert menagerie_go2.model.nmesh > 0
     assert menagerie_go2.body_names == go2.body_names
     # The built-in model collides with exactly Menagerie's collision primitives.
