@@ -46,6 +46,7 @@ class SynthSettings:
     padding: tuple[float, float] = (1.15, 1.5)  # crop side = box side × this
     mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
     defect_share: float = 0.5  # samples given one or more image defects
+    truncated_share: float = 0.1  # views aimed off the robot, so that part of it leaves the frame
 
 
 def crop_box(points: np.ndarray, scale: float, center_jitter: np.ndarray | None = None) -> np.ndarray:
@@ -164,12 +165,14 @@ def make_dataset(
     visible = np.zeros(keypoints.shape[:2], dtype=bool)
     boxes = np.zeros((settings.count, 4), dtype=np.float32)
     cameras, looks = [], []
-    renderers = {look: SceneRenderer(robot.with_appearance(look), _jittered(spec, rng)) for look in _looks(robot)}
+    renderers = {
+        look: SceneRenderer(robot.with_appearance(look), _jittered(spec, settings, rng)) for look in _looks(robot)
+    }
     randomisers = {look: _Randomiser(r.model, rng) for look, r in renderers.items()}
     for i, state in enumerate(poses):
         look = _pick_look(robot, settings, rng)
         renderer, randomiser = renderers[look], randomisers[look]
-        camera = _jittered(spec, rng)
+        camera = _jittered(spec, settings, rng)
         renderer.set_camera(camera)
         randomiser.apply()
         image = renderer.render(state)
@@ -220,14 +223,11 @@ def _pick_look(robot: Robot, settings: SynthSettings, rng: np.random.Generator) 
     return "mesh" if rng.random() < settings.mesh_share else "primitive"
 
 
-TRUNCATED_SHARE = 0.1  # views aimed off the robot, so that part of it leaves the frame
-
-
-def _jittered(spec: CameraSpec, rng: np.random.Generator) -> Camera:
+def _jittered(spec: CameraSpec, settings: SynthSettings, rng: np.random.Generator) -> Camera:
     """A camera near the canonical one, with another focal length: the views the keypoint model must handle;
     now and then aimed aside, so that the robot is cut by the frame's edge."""
     lookat = np.asarray(spec.lookat) + rng.normal(scale=[0.08, 0.08, 0.03])
-    if rng.random() < TRUNCATED_SHARE:
+    if rng.random() < settings.truncated_share:
         lookat[:2] += rng.choice([-1, 1], 2) * rng.uniform(0.25, 0.45, 2)
     return Camera.from_spec(
         replace(
