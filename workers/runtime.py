@@ -77,16 +77,20 @@ class StageRunner:
 
     def _pool(self, spec: StageSpec) -> list[Any]:
         if spec.stage not in self._pools:
-            options: dict[str, Any] = {
-                "num_cpus": spec.num_cpus,
-                "num_gpus": spec.num_gpus,
-                "max_concurrency": spec.max_concurrency,
-            }
-            if spec.resources:
-                options["resources"] = spec.resources
-            self._pools[spec.stage] = [StageActor.options(**options).remote(spec.fn) for _ in range(spec.actors)]
+            self._pools[spec.stage] = [self._new_actor(spec) for _ in range(spec.actors)]
             self._next[spec.stage] = 0
         return self._pools[spec.stage]
+
+    @staticmethod
+    def _new_actor(spec: StageSpec) -> Any:
+        options: dict[str, Any] = {
+            "num_cpus": spec.num_cpus,
+            "num_gpus": spec.num_gpus,
+            "max_concurrency": spec.max_concurrency,
+        }
+        if spec.resources:
+            options["resources"] = spec.resources
+        return StageActor.options(**options).remote(spec.fn)
 
     def submit(self, ctx: StageContext) -> ray.ObjectRef:
         spec = self.specs[ctx.stage]
@@ -107,14 +111,22 @@ class StageRunner:
         self._actor_of.pop(ref, None)
 
     def stop(self, ref: ray.ObjectRef) -> None:
-        """Stop a try now: a task's worker process is killed; an actor is restarted (its model loads again)
-        since a running actor method cannot be interrupted, and the actor's other tries fail and are retried."""
+        """Stop a try now: a task's worker process is killed; an actor, since a running actor method cannot
+        be interrupted, is killed and replaced by a fresh one (its model loads again), and the actor's other
+        tries fail and are retried.
+
+        Replaced rather than restarted in place: Ray fails at once a try sent to a restarting actor (which
+        would spend the try's attempts while the model loads), but holds a try sent to an actor still being
+        created until it is ready."""
         actor = self._actor_of.pop(ref, None)
         if actor is None:
             ray.cancel(ref, force=True)
-        else:
-            ray.cancel(ref)  # a try still queued in the actor never starts
-            ray.kill(actor, no_restart=False)
+            return
+        ray.cancel(ref)  # a try still queued in the actor never starts
+        ray.kill(actor, no_restart=True)
+        for stage, pool in self._pools.items():
+            if actor in pool:
+                pool[pool.index(actor)] = self._new_actor(self.specs[stage])
 
     def shutdown(self) -> None:
         for pool in self._pools.values():

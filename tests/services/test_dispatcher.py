@@ -254,7 +254,7 @@ def test_cancel_stops_the_running_work_of_a_batch(db, ray_local, stores, tmp_pat
         before = _beating(beats)
         time.sleep(1.0)
         assert len(before) == 2 and _beating(beats) == before
-        if stage == "tracking":  # the actor that held the cancelled work was restarted and serves new tries
+        if stage == "tracking":  # the actor that held the cancelled work was replaced and serves new tries
             other = _submit(db, ["after"])
             assert dispatcher.run(other, timeout_s=60)
             with db.session() as s:
@@ -263,7 +263,8 @@ def test_cancel_stops_the_running_work_of_a_batch(db, ray_local, stores, tmp_pat
                         StageRun.batch_id == other, StageRun.stage == "tracking", StageRun.state == "succeeded"
                     )
                 )
-                assert track.metrics["served_by_actor"] == 1  # a fresh actor (a try sent while it restarted retries)
+                assert track.metrics["served_by_actor"] == 1  # a fresh actor
+                assert track.attempt == 1  # a try sent while the fresh actor loads waits for it, spending nothing
     finally:
         dispatcher.stop()
 
