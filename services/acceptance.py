@@ -9,6 +9,7 @@ from typing import Any
 from pipeline.motion.formats.native import read_native
 from pipeline.motion.resample import resample
 from services.dataset import DatasetStore
+from services.lifecycle import MotionState
 from services.models import Batch, Motion, Prompt
 from workers.artifacts import ArtifactStore
 from workers.contract import Artifact
@@ -16,7 +17,8 @@ from workers.contract import Artifact
 
 class DatasetAcceptor:
     """Copies the final motion artifact into the dataset at the dataset's rate, with the batch's robot, the
-    prompt, its annotations and every stage's metrics in the index row."""
+    prompt, its annotations and every stage's metrics in the index row. The description is what the alignment
+    gate recognised (the prompt's own is kept as ``prompt_description``)."""
 
     needs = frozenset({Artifact.MOTION})
 
@@ -37,11 +39,15 @@ class DatasetAcceptor:
         trajectory = resample(trajectory, self.dataset.fps)
         details = prompt.details or {}
         robot = (batch.settings or {}).get("robot", "go2")
+        # What was seen, where the alignment gate recognised it; what was asked stays beside it.
+        seen = (metrics.get(MotionState.ALIGNMENT_GATE) or {}).get("recognised_description")
+        description = seen or details.get("description")
         annotated = trajectory.with_meta(
             robot=robot,
             prompt=prompt.text,
             instruction=details.get("instruction"),
-            description=details.get("description"),
+            description=description,
+            prompt_description=details.get("description"),
             motion_id=motion.id,
             batch_id=motion.batch_id,
             candidate=motion.candidate,
@@ -54,7 +60,8 @@ class DatasetAcceptor:
             "candidate": motion.candidate,
             "prompt": prompt.text,
             "instruction": details.get("instruction"),
-            "description": details.get("description"),
+            "description": description,
+            "prompt_description": details.get("description"),
             "frames": annotated.num_frames,
             "duration": annotated.duration,
             "metrics": metrics,

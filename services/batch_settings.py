@@ -12,6 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from pipeline.alignment.gate import AlignmentSettings
 from pipeline.extraction.extract import ExtractionSettings
 from pipeline.gates.embedders import calibrated_threshold
 from pipeline.gates.geometric import Plausibility
@@ -38,6 +39,7 @@ class StageSettings(BaseModel):
     extracting: ExtractionSettings = Field(default_factory=ExtractionSettings)
     semantic_gate: SemanticSettings = Field(default_factory=SemanticSettings)
     geometric_gate: Plausibility = Field(default_factory=Plausibility)
+    alignment_gate: AlignmentSettings = Field(default_factory=AlignmentSettings)
     tracking: TrackingSettings = Field(default_factory=TrackingSettings)
 
 
@@ -71,6 +73,14 @@ class BatchSettings(BaseModel):
             names.append(("stages.semantic_gate.embedder", lambda: deployment.clip_model(s.semantic_gate.embedder)))
         if s.screening.vlm is not None:
             names.append(("stages.screening.vlm.endpoint", lambda: deployment.endpoint(s.screening.vlm.endpoint)))
+        if s.alignment_gate.vlm is not None:
+            names.append(
+                ("stages.alignment_gate.vlm.endpoint", lambda: deployment.endpoint(s.alignment_gate.vlm.endpoint))
+            )
+        else:
+            names.append(
+                ("stages.alignment_gate.recogniser", lambda: deployment.recogniser_model(s.alignment_gate.recogniser))
+            )
         wan = s.generating.wan
         if s.generating.generator == "wan22" and wan is not None:
             names.append(("stages.generating.wan.model", lambda: deployment.wan_model(wan.model)))

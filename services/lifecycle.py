@@ -1,6 +1,7 @@
 """The motion lifecycle as an explicit state machine — the one place its rules live.
 
-    pending → generating → screening → extracting → semantic_gate → geometric_gate → tracking → accepted
+    pending → generating → screening → extracting → semantic_gate → geometric_gate → alignment_gate → tracking
+            → accepted
                  └────────────── any stage ──────────────┴─► rejected(stage, reason) | failed(error) | cancelled
 
 A pipeline may run a subsequence of the stages (tests use three); the order never changes. Stage runs
@@ -20,6 +21,7 @@ class MotionState(StrEnum):
     EXTRACTING = "extracting"
     SEMANTIC_GATE = "semantic_gate"
     GEOMETRIC_GATE = "geometric_gate"
+    ALIGNMENT_GATE = "alignment_gate"  # before tracking: the expensive stage sees only motions that do as asked
     TRACKING = "tracking"
     ACCEPTED = "accepted"
     REJECTED = "rejected"
@@ -33,6 +35,7 @@ STAGES: tuple[MotionState, ...] = (
     MotionState.EXTRACTING,
     MotionState.SEMANTIC_GATE,
     MotionState.GEOMETRIC_GATE,
+    MotionState.ALIGNMENT_GATE,
     MotionState.TRACKING,
 )
 TERMINAL: frozenset[MotionState] = frozenset(

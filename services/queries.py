@@ -18,6 +18,7 @@ from services.models import Batch, Motion, StageRun
 DISTRIBUTION_METRICS: dict[str, tuple[str, ...]] = {
     "semantic_gate": ("similarity",),
     "geometric_gate": ("reprojection_mean_px", "reprojection_max_px"),
+    "alignment_gate": ("alignment_score", "alignment_confidence"),
     "tracking": ERRORS,
 }
 DISTRIBUTION_SAMPLE = 5000  # latest tries per stage that feed a histogram

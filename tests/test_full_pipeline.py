@@ -64,3 +64,6 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         assert semantic and all("similarity" in r.reason for r in semantic)  # ... and says why it passed
     dataset.refresh_index()
     assert {int(p.stem[1:]) for p in (tmp_path / "dataset" / "motions").glob("*.npz")} == accepted
+    for row in dataset.rows():  # described by what was recognised; the prompt's own description stays beside it
+        assert row["description"] == row["metrics"]["alignment_gate"]["recognised_description"]
+        assert row["description"].startswith("The robot") and "prompt_description" in row

@@ -14,10 +14,11 @@ from typing import TypeVar
 
 from pydantic import ConfigDict
 
+from pipeline.alignment.recogniser import DEFAULT_RECOGNISER
 from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
 
 T = TypeVar("T")
-BUILTIN_KEYPOINT_MODEL = "default"
+BUILTIN_MODEL = "default"  # our own weights of each kind, in the repo
 BUILTIN_ROBOT = "go2"
 
 
@@ -57,6 +58,7 @@ class ModelFiles:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
     keypoints: Mapping[str, str] = field(default_factory=dict)  # checkpoints of `unimo keypoints train`
+    recognisers: Mapping[str, str] = field(default_factory=dict)  # checkpoints of `unimo alignment train`
     clip: Mapping[str, str] = field(default_factory=dict)  # CLIP image towers (transformers layout)
     wan22: Mapping[str, str] = field(default_factory=dict)  # Wan2.2-I2V-A14B (diffusers layout)
     wan22_lora: Mapping[str, str] = field(default_factory=dict)  # LoRAs of `unimo finetune wan22`
@@ -74,8 +76,12 @@ class Deployment:
         return _look_up(self.endpoints, name, "chat endpoint", "UNIMO_ENDPOINTS")
 
     def keypoint_model(self, name: str) -> Path:
-        known = {BUILTIN_KEYPOINT_MODEL: str(DEFAULT_CHECKPOINT), **self.models.keypoints}
+        known = {BUILTIN_MODEL: str(DEFAULT_CHECKPOINT), **self.models.keypoints}
         return Path(_look_up(known, name, "keypoint model", "UNIMO_MODELS.keypoints"))
+
+    def recogniser_model(self, name: str) -> Path:
+        known = {BUILTIN_MODEL: str(DEFAULT_RECOGNISER), **self.models.recognisers}
+        return Path(_look_up(known, name, "behaviour recogniser", "UNIMO_MODELS.recognisers"))
 
     def clip_model(self, name: str) -> Path:
         return Path(_look_up(self.models.clip, name, "CLIP model", "UNIMO_MODELS.clip"))

@@ -14,6 +14,7 @@ from typing import Any
 
 from pydantic import ConfigDict
 
+from pipeline.alignment.gate import AlignmentSettings
 from pipeline.extraction.extract import ExtractionSettings
 from pipeline.gates.geometric import Plausibility
 from pipeline.gates.screening import ScreeningSettings
@@ -24,7 +25,7 @@ from workers import stages, tracking
 from workers.contract import Artifact as A
 from workers.contract import StageSpec
 
-# Small CPU shares by default: actors hold theirs for life, and on a 2-core laptop six stages must fit.
+# Small CPU shares by default: actors hold theirs for life, and on a 2-core laptop seven stages must fit.
 PRODUCT_STAGES: tuple[StageSpec, ...] = (
     StageSpec(
         "generating", stages.Generate, GenerationSettings,
@@ -40,6 +41,10 @@ PRODUCT_STAGES: tuple[StageSpec, ...] = (
         needs=frozenset({A.VIDEO, A.VIDEO_META, A.FIT}), num_cpus=0.25,
     ),
     StageSpec("geometric_gate", stages.geometric, Plausibility, needs=frozenset({A.FIT}), num_cpus=0.1),
+    StageSpec(
+        "alignment_gate", stages.align, AlignmentSettings,
+        needs=frozenset({A.MOTION, A.VIDEO, A.VIDEO_META}), num_cpus=0.1,
+    ),
     StageSpec(
         "tracking", tracking.Track, TrackingSettings, needs=frozenset({A.MOTION}),
         makes=frozenset({A.POLICY_ONNX, A.POLICY_JSON, A.POLICY_CHECKPOINT}), num_cpus=0.25, max_concurrency=4,

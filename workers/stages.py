@@ -8,20 +8,33 @@ that the dispatcher retries the try and finally fails only this motion.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
+from pipeline.alignment.decode import decode
+from pipeline.alignment.gate import AlignmentSettings, alignment_gate
+from pipeline.alignment.recogniser import Recogniser, RecogniserError
 from pipeline.devices import resolve_device
 from pipeline.extraction.fit_file import FitFileError, FitRecord, load_fit, save_fit
 from pipeline.gates.geometric import geometric_gate
-from pipeline.gates.screening import BuiltinScreener, Screener, ScreeningSettings, screen_video
+from pipeline.gates.screening import (
+    BuiltinScreener,
+    Screener,
+    ScreeningSettings,
+    VLMJudgeSettings,
+    load_clip,
+    screen_video,
+)
 from pipeline.gates.semantic import SemanticSettings, semantic_gate
 from pipeline.generation.backend import SimGenerator
 from pipeline.generation.choreography import ChoreographyError
 from pipeline.generation.settings import GenerationSettings
 from pipeline.generation.video_io import VideoError, VideoMeta, read_clip
-from pipeline.motion.formats.native import write_native
+from pipeline.motion.formats.native import read_native, write_native
+from pipeline.motion.motion import MotionError
 from pipeline.robot.camera import Camera
 from workers.artifacts import ArtifactError
 from workers.contract import Artifact, StageContext, StageResult
@@ -79,16 +92,20 @@ class Generate:
             )
 
 
+def _vlm_judge(ctx: StageContext, settings: VLMJudgeSettings, criteria: tuple[str, ...] | None = None):
+    from pipeline.chat import ChatClient
+    from pipeline.gates.vlm_judge import CRITERIA, VLMJudge
+
+    endpoint = ctx.deployment.endpoint(settings.endpoint)
+    client = ChatClient(endpoint.base_url, endpoint.model, endpoint.api_key, endpoint.timeout_s)
+    return VLMJudge(client, frames=settings.frames, min_score=settings.min_score, criteria=criteria or CRITERIA)
+
+
 def screen(ctx: StageContext) -> StageResult:
     s: ScreeningSettings = ctx.settings
     screeners: list[Screener] = [BuiltinScreener(s.checks)]
     if s.vlm is not None:
-        from pipeline.chat import ChatClient
-        from pipeline.gates.vlm_judge import VLMJudge
-
-        endpoint = ctx.deployment.endpoint(s.vlm.endpoint)
-        client = ChatClient(endpoint.base_url, endpoint.model, endpoint.api_key, endpoint.timeout_s)
-        screeners.append(VLMJudge(client, frames=s.vlm.frames, min_score=s.vlm.min_score))
+        screeners.append(_vlm_judge(ctx, s.vlm))
     with StageIO(ctx) as io_:
         try:
             video, meta = io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META)
@@ -189,3 +206,36 @@ def geometric(ctx: StageContext) -> StageResult:
             ctx.settings,
         )
     return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
+
+
+@functools.lru_cache(maxsize=4)
+def _recogniser(path: Path) -> Recogniser:
+    return Recogniser.load(path)  # small and quick to load; kept per worker process
+
+
+def align(ctx: StageContext) -> StageResult:
+    """Does the extracted motion show what the prompt asked? The recogniser reads the motion (or, with
+    ``vlm``, a VLM judges the clip's frames); the metrics say what was recognised, in words."""
+    s: AlignmentSettings = ctx.settings
+    with StageIO(ctx) as io_:
+        try:
+            if s.vlm is not None:
+                clip = load_clip(io_.robot, io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META))
+                decision = _vlm_judge(ctx, s.vlm, ("prompt_alignment",)).screen(clip)
+                return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
+            motion = read_native(io_.fetch(Artifact.MOTION))
+        except (ArtifactError, VideoError, MotionError) as exc:
+            return StageResult(passed=False, reason=str(exc))
+        recogniser = _recogniser(ctx.deployment.recogniser_model(s.recogniser))
+        if recogniser.robot != io_.robot.description.name:
+            raise RecogniserError(
+                f"the recogniser {s.recogniser!r} reads {recogniser.robot} motions, not {io_.robot.description.name}"
+            )
+        recognition = decode(recogniser.probabilities(motion))
+        decision = alignment_gate(ctx.proposal, recognition)
+        metrics = {
+            **decision.scores,
+            "recognised": recognition.summary(),
+            "recognised_description": recognition.description(),
+        }
+    return StageResult(passed=decision.passed, metrics=metrics, reason=decision.reason or None)

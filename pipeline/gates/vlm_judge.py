@@ -45,6 +45,7 @@ class VLMJudge:
     min_score: float = 6.0
     max_side: int = 512  # frames are downscaled to this longest side before sending
     name: str = "vlm"
+    criteria: tuple[str, ...] = CRITERIA  # the scores that decide (the alignment gate asks for prompt_alignment)
 
     def _image(self, frame: np.ndarray) -> dict:
         h, w = frame.shape[:2]
@@ -63,9 +64,13 @@ class VLMJudge:
         content = [{"type": "text", "text": JUDGE_PROMPT.format(prompt=prompt)}]
         content += [self._image(clip.frames[t]) for t in picked]
         reply = self.client.ask_json([{"role": "user", "content": content}], _Scores.model_validate)
-        scores = {f"vlm_{c}": float(getattr(reply, c)) for c in CRITERIA}
-        low = [f"{c.replace('_', ' ')} {getattr(reply, c):g}" for c in CRITERIA if getattr(reply, c) < self.min_score]
+        scores = {f"vlm_{c}": float(getattr(reply, c)) for c in self.criteria}
+        low = [
+            f"{c.replace('_', ' ')} {getattr(reply, c):g}" for c in self.criteria if getattr(reply, c) < self.min_score
+        ]
         if low:
             note = f" ({reply.comment[:200]})" if reply.comment else ""
             return GateDecision(False, scores, f"VLM judge scores below {self.min_score:g}: {', '.join(low)}{note}")
-        return GateDecision(True, scores, "VLM judge: " + ", ".join(f"{c} {getattr(reply, c):g}" for c in CRITERIA))
+        return GateDecision(
+            True, scores, "VLM judge: " + ", ".join(f"{c} {getattr(reply, c):g}" for c in self.criteria)
+        )

@@ -87,6 +87,12 @@ def _stages(**stages) -> dict:
         (_stages(semantic_gate={"embedder": "openai/clip"}), "no CLIP model named 'openai/clip'"),
         (_stages(screening={"vlm": {"base_url": "http://169.254.169.254/"}}), "settings.stages.screening.vlm"),
         (_stages(screening={"vlm": {"endpoint": "judge"}}), "no chat endpoint named 'judge' is configured"),
+        (_stages(alignment_gate={"recogniser": "/tmp/x.pt"}), "no behaviour recogniser named '/tmp/x.pt'"),
+        (
+            _stages(alignment_gate={"vlm": {"endpoint": "judge"}}),
+            "stages.alignment_gate.vlm.endpoint: no chat endpoint",
+        ),
+        (_stages(alignment_gate={"threshold": 0.5}), '"settings.stages.alignment_gate.threshold"'),
         ({"prompts": ["ok"], "settings": {"robot": "spot"}}, "no robot named 'spot'"),
         ({"prompts": ["ok"], "preset": "turbo"}, '"preset"'),
         ({"prompts": [{"text": "ok", "behaviours": [{"name": "moonwalk"}]}]}, "unknown behaviour 'moonwalk'"),

@@ -1,4 +1,5 @@
-"""Migrations: a record made before secrets were refused loses them on upgrade (SQLite and PostgreSQL)."""
+"""Migrations: a record made before secrets were refused loses them on upgrade; one made before the alignment
+gate gets its settings (SQLite and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ def test_upgrading_scrubs_secrets_from_stored_batch_settings(empty_url):
             text("INSERT INTO batches (name, created_at, settings, candidates_per_prompt) VALUES ('old', :t, :s, 1)"),
             {"t": "2026-01-01 00:00:00+00:00", "s": json.dumps(leaky)},
         )
-    migrate(empty_url)
+    migrate(empty_url, "0003")
     with engine.connect() as conn:
         stored = conn.execute(text("SELECT settings FROM batches")).scalar_one()
     engine.dispose()
@@ -51,6 +52,35 @@ def test_upgrading_scrubs_secrets_from_stored_batch_settings(empty_url):
         "stages": {"screening": {"vlm": {"base_url": "http://vlm", "model": "m"}}},
         "gates": {},
     }
+
+
+def test_batches_recorded_before_the_alignment_gate_get_its_resolved_settings(empty_url):
+    from alembic import command
+
+    from services.db import alembic_config
+
+    migrate(empty_url, "0004")
+    recorded = {"seed": 0, "stages": {"tracking": {"device": "auto"}}}
+    engine = create_engine(empty_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO batches (name, created_at, settings, candidates_per_prompt) VALUES ('old', :t, :s, 1)"),
+            {"t": "2026-01-01 00:00:00+00:00", "s": json.dumps(recorded)},
+        )
+
+    def stored() -> dict:
+        with engine.connect() as conn:
+            value = conn.execute(text("SELECT settings FROM batches")).scalar_one()
+        return json.loads(value) if isinstance(value, str) else value
+
+    migrate(empty_url)
+    assert stored()["stages"] == {
+        "tracking": {"device": "auto"},
+        "alignment_gate": {"recogniser": "default", "vlm": None},
+    }
+    command.downgrade(alembic_config(empty_url), "0004")
+    assert stored() == recorded
+    engine.dispose()
 
 
 def test_the_migrations_build_exactly_the_schema_of_the_models(empty_url):

@@ -176,3 +176,60 @@ def test_the_vlm_judge_is_a_server_endpoint_named_by_the_batch_and_its_errors_ec
     assert judged.passed and judged.metrics["vlm_prompt_alignment"] == 7
     assert server.requests[-1]["auth"] == "Bearer sk-test"  # the key comes from the deployment, not the batch
     assert "sk-test" not in repr(deployment)
+
+
+def _put_motion(store, go2, motion) -> str:
+    import io
+
+    from pipeline.motion.formats.native import write_native
+
+    buffer = io.BytesIO()
+    write_native(motion, buffer, go2.description.joints)
+    return store.put_bytes("m00000001/extracting/1/motion.npz", buffer.getvalue())
+
+
+def test_the_alignment_gate_passes_what_was_asked_and_says_what_it_saw_otherwise(context, store, go2):
+    from pipeline.generation.choreography import Choreographer
+    from pipeline.prompts.proposal import parse_prompt
+
+    motion = Choreographer(go2)(parse_prompt("sit down, then wave your left paw twice"), seed=4).motion
+    inputs = {"motion": _put_motion(store, go2, motion)}
+    asked = stages.align(context("alignment_gate", inputs=inputs, prompt="sit down, then wave your left paw twice"))
+    assert asked.passed and asked.metrics["alignment_score"] == 1.0
+    assert asked.metrics["recognised"] == "sit, then wave_paw (left, ×2)"
+    assert asked.metrics["recognised_description"].startswith("The robot lowers its hindquarters")
+    other_paw = stages.align(
+        context("alignment_gate", inputs=inputs, prompt="sit down, then wave your right paw twice")
+    )
+    assert not other_paw.passed and "asked right, saw left" in other_paw.reason
+    unknown = context("alignment_gate", inputs=inputs, recogniser="mine")
+    with pytest.raises(LookupError, match=r"UNIMO_MODELS\.recognisers"):
+        stages.align(unknown)
+    missing = stages.align(context("alignment_gate", inputs={"motion": "m00000001/extracting/1/none.npz"}))
+    assert not missing.passed and "missing" in missing.reason
+
+
+def test_the_alignment_gate_can_ask_a_vlm_instead_and_decides_on_prompt_alignment_only(context, store, go2, tmp_path):
+    from pipeline.generation.backend import film
+    from pipeline.generation.choreography import Choreographer
+    from pipeline.prompts.proposal import parse_prompt
+    from tests.chat_server import ChatServer
+    from workers.deployment import Endpoint
+
+    motion = Choreographer(go2)(parse_prompt("bow"), seed=0).motion
+    made = film(go2, motion, go2.canonical_camera, tmp_path / "clip")
+    inputs = {
+        "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
+        "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),
+    }
+    low_naturalness = {"identity_consistency": 9, "naturalness": 2, "prompt_alignment": 8, "comment": "odd"}
+    off_prompt = {"identity_consistency": 9, "naturalness": 9, "prompt_alignment": 3, "comment": "it sits"}
+    server = ChatServer([(200, low_naturalness, 0)], default=off_prompt)
+    try:
+        deployment = Deployment(endpoints={"judge": Endpoint(server.url, "vlm")})
+        ctx = context("alignment_gate", inputs=inputs, deployment=deployment, vlm={"endpoint": "judge"}, prompt="bow")
+        aligned, not_aligned = stages.align(ctx), stages.align(ctx)
+    finally:
+        server.close()
+    assert aligned.passed and set(aligned.metrics) == {"vlm_prompt_alignment"}  # naturalness is screening's
+    assert not not_aligned.passed and "prompt alignment 3" in not_aligned.reason

@@ -5,7 +5,7 @@ const params = new URLSearchParams(location.search);
 const REFRESH_MS = Number(params.get("refresh") || 3000);
 const charts = {};
 const STATE_ORDER = ["pending", "generating", "screening", "extracting", "semantic_gate", "geometric_gate",
-  "tracking", "accepted", "rejected", "failed", "cancelled"];
+  "alignment_gate", "tracking", "accepted", "rejected", "failed", "cancelled"];
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);

@@ -1,0 +1,109 @@
+"""The alignment gate compares the prompt's program with the recognised one: behaviours in order, the side, the
+count; and it says why it rejects."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from pipeline.alignment.corpus import COUNTS, LABELS, LATERAL, STAND
+from pipeline.alignment.decode import decode
+from pipeline.alignment.gate import alignment_gate, expected_program
+from pipeline.alignment.recogniser import FrameProbabilities
+from pipeline.prompts.proposal import BehaviourCall, Proposal
+
+
+def _frames(*runs: tuple[str, str, int, int]) -> FrameProbabilities:
+    """Confident per-frame probabilities for (behaviour, lateral, count, frames) runs."""
+    rows = [(name, lateral, count) for name, lateral, count, n in runs for _ in range(n)]
+    b = np.full((len(rows), len(LABELS)), 0.01)
+    lat = np.full((len(rows), len(LATERAL)), 0.05)
+    c = np.full((len(rows), len(COUNTS)), 0.05)
+    for i, (name, lateral, count) in enumerate(rows):
+        b[i, LABELS.index(name)] = 1.0
+        lat[i, LATERAL.index(lateral)] = 1.0
+        c[i, COUNTS.index(count)] = 1.0
+    return FrameProbabilities(b / b.sum(1, keepdims=True), lat / lat.sum(1, keepdims=True), c / c.sum(1, keepdims=True))
+
+
+def _seen(*runs):
+    return decode(_frames((STAND, "", 1, 15), *runs, (STAND, "", 1, 15)))
+
+
+def test_runs_become_calls_in_order_with_side_and_count():
+    seen = _seen(("sit", "", 1, 60), ("wave_paw", "left", 2, 50))
+    assert [(c.call.name, c.call.side, c.call.repetitions) for c in seen.calls] == [
+        ("sit", "", 1),
+        ("wave_paw", "left", 2),
+    ]
+    assert seen.calls[0].start_s == 15 / 25 and seen.calls[0].confidence > 0.5
+    assert seen.summary() == "sit, then wave_paw (left, ×2)"
+    assert seen.description().startswith("The robot lowers its hindquarters")
+
+
+def test_a_flicker_shorter_than_a_behaviour_joins_its_neighbours():
+    seen = _seen(("nod", "", 2, 40), ("bow", "", 1, 3), ("nod", "", 2, 40))
+    assert [c.call.name for c in seen.calls] == ["nod"]
+
+
+def test_standing_still_shows_nothing():
+    assert _seen().calls == () and _seen().summary() == "standing still"
+
+
+def test_the_prompt_passes_when_it_was_done():
+    decision = alignment_gate(
+        Proposal.written("sit down, then wave your left paw twice"),
+        _seen(("sit", "", 1, 60), ("wave_paw", "left", 2, 50)),
+    )
+    assert decision.passed and decision.scores["alignment_score"] == 1.0 and "saw what was asked" in decision.reason
+
+
+def test_each_prompt_defect_is_rejected_with_its_reason():
+    asked = Proposal.written("sit down, then wave your left paw twice")
+    cases = {
+        "another behaviour": (_seen(("sit", "", 1, 60), ("shake_paw", "left", 2, 50)), "saw sit, then shake_paw"),
+        "the other paw": (_seen(("sit", "", 1, 60), ("wave_paw", "right", 2, 50)), "asked left, saw right"),
+        "the wrong count": (_seen(("sit", "", 1, 60), ("wave_paw", "left", 3, 50)), "asked 2×, saw 3×"),
+        "the wrong order": (
+            _seen(("wave_paw", "left", 2, 50), ("sit", "", 1, 60)),
+            "saw wave_paw (left, ×2), then sit",
+        ),
+        "half of it": (_seen(("sit", "", 1, 60)), "asked for sit, then wave_paw (left, ×2); saw sit"),
+    }
+    for name, (seen, reason) in cases.items():
+        decision = alignment_gate(asked, seen)
+        assert not decision.passed and reason in decision.reason, (name, decision.reason)
+        assert decision.scores["alignment_score"] < 1.0
+
+
+def test_a_prompt_outside_the_vocabulary_cannot_be_judged_and_says_so():
+    decision = alignment_gate(Proposal.written("moonwalk across a stage"), _seen(("sit", "", 1, 60)))
+    assert not decision.passed and "names none" in decision.reason and decision.scores["alignment_judged"] == 0.0
+
+
+def test_calls_of_one_behaviour_in_a_row_are_compared_as_one():
+    program = expected_program(Proposal.of([BehaviourCall("nod"), BehaviourCall("nod", repetitions=2)]))
+    assert [(c.name, c.repetitions) for c in program] == [("nod", 3)]
+
+
+def test_each_prompt_defect_changes_what_it_names_and_only_that():
+    import numpy as np
+
+    from pipeline.alignment.prompt_defects import other_behaviour, other_count, other_order, other_side
+
+    rng = np.random.default_rng(0)
+    program = Proposal.written("sit down, then wave your left paw twice, then spin to the right").program()
+    for _ in range(20):
+        changed = other_behaviour(program, rng)
+        differ = [i for i, (a, b) in enumerate(zip(program, changed, strict=True)) if a.name != b.name]
+        assert len(differ) == 1
+        assert all(a.name != b.name for a, b in itertools.pairwise(changed))
+        flipped = other_side(program, rng)
+        assert [c.name for c in flipped] == [c.name for c in program]
+        assert sum((a.side, a.direction) != (b.side, b.direction) for a, b in zip(program, flipped, strict=True)) == 1
+        counted = other_count(program, rng)
+        assert counted[1].repetitions != 2 and counted[1].name == "wave_paw"  # the only repeatable call
+        assert [c.name for c in other_order(program, rng)] != [c.name for c in program]
+    sit = Proposal.written("sit down").program()
+    assert other_side(sit, rng) is None and other_count(sit, rng) is None and other_order(sit, rng) is None
