@@ -30,7 +30,7 @@ import torch
 import pipeline  # noqa: F401
 from pipeline.alignment.corpus import Augmentation, augment, frame_labels, random_program
 from pipeline.alignment.decode import decode, summarise
-from pipeline.alignment.gate import alignment_gate
+from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.prompt_defects import PROMPT_DEFECTS
 from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser
 from pipeline.extraction.extract import extract
@@ -44,25 +44,33 @@ from pipeline.prompts.proposal import Proposal
 from pipeline.robot.model import load_robot
 from services.presets import PRESETS
 
+JUDGE_COUNTS = AlignmentSettings().judge_counts  # the default; the '+ counts' rows judge them too
+
 
 def judge(rec: Recogniser, motion: Motion, program, rng: np.random.Generator) -> dict:
     seen = decode(rec.probabilities(motion))
     row = {
         "asked": summarise(program),
         "seen": seen.summary(),
-        "good_passed": alignment_gate(Proposal.of(program), seen).passed,
+        "good_passed": alignment_gate(Proposal.of(program), seen, JUDGE_COUNTS).passed,
+        "good_passed_counting": alignment_gate(Proposal.of(program), seen, judge_counts=True).passed,
     }
     for family, defect in PROMPT_DEFECTS.items():
         wrong = defect(program, rng)
-        if wrong is not None:
-            row[family] = not alignment_gate(Proposal.of(wrong), seen).passed  # True: the defect was caught
+        if wrong is not None:  # True: the defect was caught
+            row[family] = not alignment_gate(Proposal.of(wrong), seen, JUDGE_COUNTS).passed
+            row[f"{family}_counting"] = not alignment_gate(Proposal.of(wrong), seen, judge_counts=True).passed
     return row
 
 
-def table(name: str, rows: list[dict]) -> dict:
-    out = {"motions": len(rows), "false_reject_rate": float(np.mean([not r["good_passed"] for r in rows]))}
+def tables(name: str, rows: list[dict]) -> dict:
+    return {"default": table(name, rows), "judging_counts": table(name + " + counts", rows, "_counting")}
+
+
+def table(name: str, rows: list[dict], suffix: str = "") -> dict:
+    out = {"motions": len(rows), "false_reject_rate": float(np.mean([not r["good_passed" + suffix] for r in rows]))}
     for family in PROMPT_DEFECTS:
-        caught = [r[family] for r in rows if family in r]
+        caught = [r[family + suffix] for r in rows if family + suffix in r]
         out[f"recall_{family}"] = float(np.mean(caught)) if caught else None
         out[f"n_{family}"] = len(caught)
     recalls = [out[f"recall_{f}"] for f in PROMPT_DEFECTS if out[f"recall_{f}"] is not None]
@@ -104,8 +112,8 @@ def main() -> None:
         clean.append(judge(rec, chor.motion, program, rng))
         motion, _ = augment(chor.motion, frame_labels(chor), rng, Augmentation())
         noisy.append(judge(rec, motion, program, rng))
-    results["choreographed"] = table("choreographed, clean", clean)
-    results["choreographed_noisy"] = table("choreographed, extraction-like noise", noisy)
+    results["choreographed"] = tables("choreographed, clean", clean)
+    results["choreographed_noisy"] = tables("choreographed, noisy", noisy)
     failures += [f"choreographed: asked {r['asked']}; saw {r['seen']}" for r in clean if not r["good_passed"]]
 
     detector = KeypointDetector(DEFAULT_CHECKPOINT)
@@ -130,7 +138,7 @@ def main() -> None:
                 made = generator.generate(proposal, None, camera, 3000 + i, Path(tmp) / f"{name}{i}")
                 motion = extract(robot, detector, made.video, made.meta, fit, "cpu").fit.motion
                 rows.append(judge(rec, motion, proposal.program(), rng))
-            results[name] = table(name, rows)
+            results[name] = tables(name, rows)
             results[name]["seconds_per_clip"] = (time.perf_counter() - t0) / max(1, len(rows))
             failures += [f"{name}: asked {r['asked']}; saw {r['seen']}" for r in rows if not r["good_passed"]]
     if failures:

@@ -232,7 +232,7 @@ def align(ctx: StageContext) -> StageResult:
                 f"the recogniser {s.recogniser!r} reads {recogniser.robot} motions, not {io_.robot.description.name}"
             )
         recognition = decode(recogniser.probabilities(motion))
-        decision = alignment_gate(ctx.proposal, recognition)
+        decision = alignment_gate(ctx.proposal, recognition, s.judge_counts)
         metrics = {
             **decision.scores,
             "recognised": recognition.summary(),

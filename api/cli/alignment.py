@@ -51,7 +51,7 @@ def train_command(
     """Train the recogniser; the held-out share of the corpus is scored at every checkpoint."""
     clips, programs, made = read_corpus(data)
     recipe = (
-        f"unimo alignment make-data --clips {made['clips']} --seed {made['seed']}; "
+        f"unimo alignment make-data --clips {made['clips']} --seed {made['seed']} --workers {made['workers']}; "
         f"unimo alignment train --steps {steps} --batch {batch} --seed {seed}"
     )
     with progress_bar() as progress:

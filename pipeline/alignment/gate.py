@@ -27,6 +27,9 @@ class AlignmentSettings:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
     recogniser: str = "default"
+    # Repetition counts decide only when this is on: the built-in recogniser misreads about one count in six
+    # (bench/README.md, "Alignment gate"), so by default a count that differs is reported, not rejected.
+    judge_counts: bool = False
     vlm: VLMJudgeSettings | None = None  # for open-vocabulary prompts, which the recogniser cannot judge
 
 
@@ -44,16 +47,19 @@ def expected_program(proposal: Proposal) -> tuple[BehaviourCall, ...]:
     return tuple(merged)
 
 
-def _differences(asked: BehaviourCall, seen: BehaviourCall) -> list[str]:
-    out = []
-    if (asked.side or asked.direction) != (seen.side or seen.direction):
-        out.append(f"{asked.name}: asked {asked.side or asked.direction}, saw {seen.side or seen.direction}")
-    if asked.repetitions != seen.repetitions:
-        out.append(f"{asked.name}: asked {asked.repetitions}×, saw {seen.repetitions}×")
-    return out
+def _side_differs(asked: BehaviourCall, seen: BehaviourCall) -> list[str]:
+    if (asked.side or asked.direction) == (seen.side or seen.direction):
+        return []
+    return [f"{asked.name}: asked {asked.side or asked.direction}, saw {seen.side or seen.direction}"]
 
 
-def alignment_gate(proposal: Proposal, recognition: Recognition) -> GateDecision:
+def _count_differs(asked: BehaviourCall, seen: BehaviourCall) -> list[str]:
+    if asked.repetitions == seen.repetitions:
+        return []
+    return [f"{asked.name}: asked {asked.repetitions}×, saw {seen.repetitions}×"]
+
+
+def alignment_gate(proposal: Proposal, recognition: Recognition, judge_counts: bool = False) -> GateDecision:
     try:
         asked = expected_program(proposal)
     except ProposalError:
@@ -70,12 +76,17 @@ def alignment_gate(proposal: Proposal, recognition: Recognition) -> GateDecision
         matched = sum(a.name == s.name for a, s in zip(asked, seen, strict=False))
         scores = {"alignment_score": matched / fields, "alignment_judged": 1.0, "alignment_confidence": confidence}
         return GateDecision(False, scores, f"asked for {summarise(asked)}; saw {recognition.summary()}")
-    differences = [d for a, s in zip(asked, seen, strict=True) for d in _differences(a, s)]
+    pairs = list(zip(asked, seen, strict=True))
+    sides = [d for a, s in pairs for d in _side_differs(a, s)]
+    counts = [d for a, s in pairs for d in _count_differs(a, s)]
     scores = {
-        "alignment_score": 1.0 - len(differences) / fields,
+        "alignment_score": 1.0 - (len(sides) + len(counts)) / fields,
         "alignment_judged": 1.0,
         "alignment_confidence": confidence,
+        "alignment_counts_match": float(not counts),
     }
-    if differences:
-        return GateDecision(False, scores, "; ".join(differences))
-    return GateDecision(True, scores, f"saw what was asked: {summarise(seen)}")
+    decisive = sides + (counts if judge_counts else [])
+    if decisive:
+        return GateDecision(False, scores, "; ".join(decisive))
+    unjudged = f" (counts not judged: {'; '.join(counts)})" if counts else ""
+    return GateDecision(True, scores, f"saw what was asked: {summarise(seen)}{unjudged}")

@@ -128,9 +128,9 @@ def train(
         x, (b, lat, c) = _batch([train_clips[i] for i in pick], rec, rng, settings.augmentation)
         logits = net(x)
         loss = loss_fn(logits[0].flatten(0, 1), b.flatten())
-        for head, target in ((logits[1], lat), (logits[2], c)):
+        for head, target, weight in ((logits[1], lat, 0.5), (logits[2], c, 0.5)):
             if (target != IGNORE).any():
-                loss = loss + 0.5 * loss_fn(head.flatten(0, 1), target.flatten())
+                loss = loss + weight * loss_fn(head.flatten(0, 1), target.flatten())
         optim.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(net.parameters(), 1.0)

@@ -76,7 +76,7 @@ def test_batches_recorded_before_the_alignment_gate_get_its_resolved_settings(em
     migrate(empty_url)
     assert stored()["stages"] == {
         "tracking": {"device": "auto"},
-        "alignment_gate": {"recogniser": "default", "vlm": None},
+        "alignment_gate": {"recogniser": "default", "judge_counts": False, "vlm": None},
     }
     command.downgrade(alembic_config(empty_url), "0004")
     assert stored() == recorded

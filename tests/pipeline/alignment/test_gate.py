@@ -64,7 +64,6 @@ def test_each_prompt_defect_is_rejected_with_its_reason():
     cases = {
         "another behaviour": (_seen(("sit", "", 1, 60), ("shake_paw", "left", 2, 50)), "saw sit, then shake_paw"),
         "the other paw": (_seen(("sit", "", 1, 60), ("wave_paw", "right", 2, 50)), "asked left, saw right"),
-        "the wrong count": (_seen(("sit", "", 1, 60), ("wave_paw", "left", 3, 50)), "asked 2×, saw 3×"),
         "the wrong order": (
             _seen(("wave_paw", "left", 2, 50), ("sit", "", 1, 60)),
             "saw wave_paw (left, ×2), then sit",
@@ -75,6 +74,16 @@ def test_each_prompt_defect_is_rejected_with_its_reason():
         decision = alignment_gate(asked, seen)
         assert not decision.passed and reason in decision.reason, (name, decision.reason)
         assert decision.scores["alignment_score"] < 1.0
+
+
+def test_a_count_that_differs_is_reported_and_rejects_only_where_counts_are_judged():
+    asked = Proposal.written("sit down, then wave your left paw twice")
+    seen = _seen(("sit", "", 1, 60), ("wave_paw", "left", 3, 50))
+    reported = alignment_gate(asked, seen)
+    assert reported.passed and "counts not judged: wave_paw: asked 2×, saw 3×" in reported.reason
+    assert reported.scores["alignment_counts_match"] == 0.0 and reported.scores["alignment_score"] < 1.0
+    judged = alignment_gate(asked, seen, judge_counts=True)
+    assert not judged.passed and judged.reason == "wave_paw: asked 2×, saw 3×"
 
 
 def test_a_prompt_outside_the_vocabulary_cannot_be_judged_and_says_so():

@@ -78,7 +78,7 @@ def test_files_that_are_not_a_recogniser_are_refused(tmp_path):
 # reject it against one that asks for the other side, another count or another order.
 HELD_OUT = [
     ("sit down, then wave your left paw twice", "sit down, then wave your right paw twice"),
-    ("nod three times", "nod twice"),
+    ("nod three times", "nod three times, then sit down"),
     ("spin to the right, then bow", "spin to the left, then bow"),
     ("walk forward, then lie down", "lie down, then walk forward"),
 ]
@@ -89,5 +89,5 @@ def test_the_builtin_recogniser_reads_takes_it_never_saw(go2, prompt, wrong):
     rec = Recogniser.load(DEFAULT_RECOGNISER)
     motion = Choreographer(go2)(parse_prompt(prompt), seed=12345).motion
     seen = decode(rec.probabilities(motion))
-    assert alignment_gate(Proposal.written(prompt), seen).passed, seen.summary()
+    assert alignment_gate(Proposal.written(prompt), seen, judge_counts=True).passed, seen.summary()
     assert not alignment_gate(Proposal.written(wrong), seen).passed
