@@ -56,5 +56,9 @@ def build_engine(settings: Settings | None = None, stage_specs: str | None = Non
     """The services once, and the product's stage specs (or those ``stage_specs`` names)."""
     settings = settings or Settings()
     services = build_services(settings)
-    specs = load_stage_specs(stage_specs) if stage_specs else product_stages(settings.stage_resources)
+    specs = (
+        load_stage_specs(stage_specs)
+        if stage_specs
+        else product_stages(settings.stage_resources, alignment_gate=settings.alignment_gate)
+    )
     return Engine(services, specs)

@@ -38,7 +38,8 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         batch_id = batch.id
     artifacts = ArtifactStore(str(tmp_path / "artifacts"))
     dataset = DatasetStore(tmp_path / "dataset")
-    dispatcher = Dispatcher(db, product_stages(), artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
+    stages = product_stages(alignment_gate=True)  # every stage there is, the opt-in alignment gate too
+    dispatcher = Dispatcher(db, stages, artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
     assert dispatcher.run(batch_id, timeout_s=900)
     dispatcher.stop()
 
@@ -58,7 +59,7 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         accepted = {m.id for m in motions if m.state == MotionState.ACCEPTED}
         assert accepted, "the playable prompts should make it through on these settings"
         runs = s.query(StageRun).filter(StageRun.motion_id.in_(accepted)).all()
-        assert {r.stage for r in runs} == {spec.stage for spec in product_stages()}
+        assert {r.stage for r in runs} == {spec.stage for spec in stages}
         assert all(r.metrics for r in runs)  # every decision kept its scores
         semantic = [r for r in runs if r.stage == "semantic_gate"]
         assert semantic and all("similarity" in r.reason for r in semantic)  # ... and says why it passed

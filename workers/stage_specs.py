@@ -70,8 +70,10 @@ class StageResources:
         return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
 
 
-def product_stages(resources: Mapping[str, StageResources] | None = None) -> list[StageSpec]:
-    """The product's stages with the deployment's resource requests."""
+def product_stages(
+    resources: Mapping[str, StageResources] | None = None, alignment_gate: bool = False
+) -> list[StageSpec]:
+    """The product's stages with the deployment's resource requests; the alignment gate only when asked for."""
     resources = resources or {}
     unknown = set(resources) - {s.stage for s in PRODUCT_STAGES}
     if unknown:
@@ -79,4 +81,5 @@ def product_stages(resources: Mapping[str, StageResources] | None = None) -> lis
     return [
         replace(spec, **resources[spec.stage].overrides()) if spec.stage in resources else spec
         for spec in PRODUCT_STAGES
+        if alignment_gate or spec.stage != "alignment_gate"
     ]

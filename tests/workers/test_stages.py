@@ -105,6 +105,9 @@ def test_stage_resources_are_typed_deployment_settings():
     assert specs["tracking"].num_gpus == 1 and specs["tracking"].max_concurrency == 8
     assert specs["tracking"].num_cpus == 0.25  # unset: the spec's own
     assert [s.stage for s in product_stages()] == list(specs)
+    assert "alignment_gate" not in specs  # a deployment opts in (UNIMO_ALIGNMENT_GATE)
+    with_alignment = [s.stage for s in product_stages(alignment_gate=True)]
+    assert with_alignment.index("alignment_gate") == with_alignment.index("tracking") - 1
     with pytest.raises(ValueError, match="unknown stages"):
         product_stages({"rendering": StageResources(num_cpus=1)})
     with pytest.raises(ValidationError, match="gpus"):
