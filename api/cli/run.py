@@ -20,7 +20,6 @@ from api.cli.common import api_client, check, err
 from api.cli.control import read_prompt_file, show_status
 from services import queries
 from services.engine import build_engine
-from services.lifecycle import STAGES
 
 console = Console()
 
@@ -60,7 +59,7 @@ def run(
         TextColumn("{task.description:>15}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[note]}"),
         TimeElapsedColumn(), console=err,
     )  # fmt: skip
-    bars = {s.value: progress.add_task(s.value, total=total, note="") for s in STAGES}
+    bars = {stage: progress.add_task(stage, total=total, note="") for stage in engine.stages}  # this pipeline's
     last = 0.0
 
     def update(force: bool = False) -> bool:
