@@ -1,5 +1,5 @@
 """The prompt–motion alignment gate: does the extracted motion show what the prompt asked, in order, on the
-side asked, as many times as asked?
+side asked (and, with ``judge_counts``, as many times as asked)?
 
 The prompt's program (``Proposal.program``) is compared with the recognised one call by call. Tempo and
 amplitude are not judged: they change how a behaviour looks, not which one it is. A prompt that names no
