@@ -148,27 +148,31 @@ def test_the_generation_stage_runs_wan22_when_the_batch_says_so(context, store, 
     assert len(generate.generators) == 1  # one model per actor, loaded once
 
 
-def test_the_vlm_judge_is_a_server_endpoint_named_by_the_batch_and_its_errors_echo_nothing(
-    context, store, go2, tmp_path
-):
+@pytest.fixture
+def filmed_bow(store, go2, tmp_path) -> dict[str, str]:
+    """The artifact keys of a filmed "bow" clip: what the VLM judges read."""
     from pipeline.generation.backend import film
     from pipeline.generation.choreography import Choreographer
     from pipeline.prompts.proposal import parse_prompt
-    from tests.chat_server import ChatServer
-    from workers.deployment import Endpoint
 
     motion = Choreographer(go2)(parse_prompt("bow"), seed=0).motion
     made = film(go2, motion, go2.canonical_camera, tmp_path / "clip")
-    inputs = {
+    return {
         "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
         "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),
     }
+
+
+def test_the_vlm_judge_is_a_server_endpoint_named_by_the_batch_and_its_errors_echo_nothing(context, filmed_bow):
+    from tests.chat_server import ChatServer
+    from workers.deployment import Endpoint
+
     scores = {"identity_consistency": 9, "naturalness": 8, "prompt_alignment": 7, "comment": "fine"}
     refusal = '{"error": "LEAKED-BODY 10.0.0.7 internal"}'
     server = ChatServer([(403, refusal, 0)], default=scores)
     try:
         deployment = Deployment(endpoints={"judge": Endpoint(server.url, "vlm", api_key="sk-test")})
-        ctx = context("screening", inputs=inputs, deployment=deployment, vlm={"endpoint": "judge"})
+        ctx = context("screening", inputs=filmed_bow, deployment=deployment, vlm={"endpoint": "judge"})
         with pytest.raises(Exception) as refused:
             stages.screen(ctx)
         assert "HTTP 403" in str(refused.value) and "LEAKED" not in str(refused.value)
@@ -212,25 +216,18 @@ def test_the_alignment_gate_passes_what_was_asked_and_says_what_it_saw_otherwise
     assert not missing.passed and "missing" in missing.reason
 
 
-def test_the_alignment_gate_can_ask_a_vlm_instead_and_decides_on_prompt_alignment_only(context, store, go2, tmp_path):
-    from pipeline.generation.backend import film
-    from pipeline.generation.choreography import Choreographer
-    from pipeline.prompts.proposal import parse_prompt
+def test_the_alignment_gate_can_ask_a_vlm_instead_and_decides_on_prompt_alignment_only(context, filmed_bow):
     from tests.chat_server import ChatServer
     from workers.deployment import Endpoint
 
-    motion = Choreographer(go2)(parse_prompt("bow"), seed=0).motion
-    made = film(go2, motion, go2.canonical_camera, tmp_path / "clip")
-    inputs = {
-        "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
-        "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),
-    }
     low_naturalness = {"identity_consistency": 9, "naturalness": 2, "prompt_alignment": 8, "comment": "odd"}
     off_prompt = {"identity_consistency": 9, "naturalness": 9, "prompt_alignment": 3, "comment": "it sits"}
     server = ChatServer([(200, low_naturalness, 0)], default=off_prompt)
     try:
         deployment = Deployment(endpoints={"judge": Endpoint(server.url, "vlm")})
-        ctx = context("alignment_gate", inputs=inputs, deployment=deployment, vlm={"endpoint": "judge"}, prompt="bow")
+        ctx = context(
+            "alignment_gate", inputs=filmed_bow, deployment=deployment, vlm={"endpoint": "judge"}, prompt="bow"
+        )
         aligned, not_aligned = stages.align(ctx), stages.align(ctx)
     finally:
         server.close()
