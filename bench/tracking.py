@@ -27,8 +27,8 @@ from torch.utils._python_dispatch import TorchDispatchMode
 
 import pipeline  # noqa: F401
 from pipeline.generation.choreography import Choreographer
+from pipeline.generation.defects import infeasible_set
 from pipeline.motion.formats.ai4animation import read_ai4animation
-from pipeline.motion.infeasible import infeasible_set
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.robot.model import load_robot
 from pipeline.tracking.config import EnvConfig, TrainConfig

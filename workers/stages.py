@@ -9,9 +9,10 @@ that the dispatcher retries the try and finally fails only this motion.
 from __future__ import annotations
 
 import functools
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
 from pipeline.alignment.decode import decode
@@ -35,18 +36,9 @@ from pipeline.generation.settings import GenerationSettings
 from pipeline.generation.video_io import VideoError, VideoMeta, read_clip
 from pipeline.motion.formats.native import read_native, write_native
 from pipeline.motion.motion import MotionError
-from pipeline.robot.camera import Camera
 from workers.artifacts import ArtifactError
 from workers.contract import Artifact, StageContext, StageResult
 from workers.stage_io import StageIO
-
-
-def _camera(camera: Camera, scale: float) -> Camera:
-    """The canonical camera, optionally at a lower resolution (same view) for quick runs."""
-    if scale == 1.0:
-        return camera
-    w, h = int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2
-    return replace(camera, width=w, height=h)
 
 
 class Generate:
@@ -76,9 +68,10 @@ class Generate:
             robot = io_.robot
             generator = self._generator(ctx, robot)
             seed = ctx.seed * 1_000_003 + ctx.motion_id
-            camera = _camera(robot.canonical_camera, s.resolution_scale)
+            camera = robot.canonical_camera.scaled(s.resolution_scale)  # quick runs film at half size
+            defect = {"defect": s.defects.pick(np.random.default_rng([seed, 1]))} if s.defects.rates else {}
             try:
-                made = generator.generate(ctx.proposal, None, camera, seed, io_.scratch / "out")
+                made = generator.generate(ctx.proposal, None, camera, seed, io_.scratch / "out", **defect)
             except ChoreographyError as exc:
                 return StageResult(passed=False, reason=f"the sim generator cannot play this prompt: {exc}")
             io_.publish(Artifact.VIDEO, made.video)

@@ -35,13 +35,14 @@ def _check_offscreen_backend() -> None:
 class SceneRenderer:
     """Renders states of one robot from one camera; reuse it for many frames."""
 
-    def __init__(self, robot: Robot, camera: Camera | None = None, antialias: bool = False):
-        """`antialias` renders with 4× multisampling: smoother edges, about twice the time."""
+    def __init__(self, robot: Robot, camera: Camera | None = None, antialias: bool = False, private: bool = False):
+        """`antialias` renders with 4× multisampling: smoother edges, about twice the time; `private` gives the
+        renderer its own copy of the model, for changes to its look that must not reach the robot's."""
         _check_offscreen_backend()
         self.robot = robot
         self.camera = camera or robot.canonical_camera
         canonical = camera is None or camera == robot.canonical_camera
-        if canonical and not antialias:
+        if canonical and not antialias and not private:
             self.model, self.camera_name = robot.model, CANONICAL_CAMERA
         else:
             spec = robot.spec.copy()

@@ -8,7 +8,7 @@ Pixel coordinates are continuous: u grows to the right, v grows downward, and pi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import mujoco
@@ -30,6 +30,13 @@ class Camera:
     def focal(self) -> float:
         """Focal length in pixels (same in x and y)."""
         return 0.5 * self.height / math.tan(math.radians(self.fovy) / 2)
+
+    def scaled(self, scale: float) -> Camera:
+        """The same view at ``scale`` of this resolution (even sizes, as video codecs want)."""
+        if scale == 1.0:
+            return self
+        w, h = int(self.width * scale) // 2 * 2, int(self.height * scale) // 2 * 2
+        return replace(self, width=w, height=h)
 
     def intrinsics(self) -> np.ndarray:
         """OpenCV-style K (camera looks along +z, y down)."""

@@ -56,6 +56,11 @@ class FeasibilityLimits:
     skate_max_m: float = 0.25  # ... and one that slides further than this in one go skates
     min_flight_s: float = 0.1  # all feet off the floor this long is a flight phase
     ballistic_tolerance_m_s2: float = 3.0  # a flight's mean vertical acceleration may differ from -g by this
+    # Two of the robot's own collision geoms overlapping deeper than this for self_contact_s: legs through each
+    # other or the body. Choreographed behaviours overlap 0 cm, the mocap clips at most 1.3 cm for an instant
+    # (left_turn0: a foot brushing a shank); the shanks' capsules cannot overlap much deeper than 4 cm.
+    self_penetration_m: float = 0.015
+    self_contact_s: float = 0.1
 
 
 @dataclass(frozen=True)

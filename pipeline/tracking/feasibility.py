@@ -3,7 +3,7 @@
 Checks on the reference itself (50 Hz), each a physical law or a limit of the robot's description:
 
 - joint speeds within the motors' limits (``motors.joint_velocity``);
-- feet not through the floor;
+- feet not through the floor, and no part of the robot through another (its collision geoms);
 - a foot on the floor does not slide far along it (skating; a pivot's few centimetres are a foot's own);
 - when all four feet are off the floor the body falls as gravity says (no hovering), and it rises no higher
   than the robot can jump (``motors.max_jump_height_m``).
@@ -14,6 +14,7 @@ still has to be tracked by a policy to be accepted.
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import torch
 
@@ -46,6 +47,7 @@ def check_reference(robot: Robot, motion: Motion, limits: FeasibilityLimits | No
         _floor(feet, stand_z, limits, fps),
         _skating(feet, stand_z, limits, fps, [f.name for f in d.feet]),
         _flight(feet, motion.states[:, 2], stand_z, float(robot.default_state()[2]), robot, limits, fps),
+        _self_collision(robot, motion, limits),
     ]
     return GateDecision.combine(checks)
 
@@ -74,6 +76,41 @@ def _floor(feet: np.ndarray, stand_z: float, limits: FeasibilityLimits, fps: flo
         return GateDecision(
             False, scores, f"infeasible: a foot goes {100 * depth:.0f} cm into the floor at {frame / fps:.2f} s"
         )
+    return GateDecision(True, scores)
+
+
+def _self_collision(robot: Robot, motion: Motion, limits: FeasibilityLimits) -> GateDecision:
+    """The deepest overlap of two of the robot's collision geoms that lasts ``self_contact_s`` (a brush of two
+    legs in a turn is a touch; legs that pass through each other overlap for as long as they cross)."""
+    model, data = robot.model, mujoco.MjData(robot.model)
+    own = np.isin(model.geom_bodyid, robot.body_ids)
+    stride = max(1, round(motion.fps / 25))  # 25 checks a second: a limb cannot pass through another faster
+    frames = range(0, motion.num_frames, stride)
+    depth = np.zeros(len(frames))
+    where: list[tuple[int, int]] = []
+    for i, frame in enumerate(frames):
+        data.qpos[:] = robot.state_to_qpos(motion.states[frame])
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        deepest = (0.0, (0, 0))
+        for c in data.contact[: data.ncon]:
+            if own[c.geom1] and own[c.geom2] and -c.dist > deepest[0]:
+                deepest = (-float(c.dist), (int(c.geom1), int(c.geom2)))
+        depth[i] = deepest[0]
+        where.append(deepest[1])
+    span = max(1, round(limits.self_contact_s * motion.fps / stride))
+    # The depth held for `span` checks in a row: the minimum over each window, at its deepest.
+    held = np.array([depth[i : i + span].min() for i in range(max(1, len(depth) - span + 1))])
+    worst = int(np.argmax(held))
+    scores = {"max_self_penetration_m": float(held[worst])}
+    if held[worst] > limits.self_penetration_m:
+        i = worst + int(np.argmax(depth[worst : worst + span]))
+        names = [model.body(model.geom_bodyid[g]).name for g in where[i]]
+        return GateDecision(
+            False, scores,
+            f"infeasible: {names[0]} goes {100 * depth[i]:.0f} cm into {names[1]} at {frames[i] / motion.fps:.2f} s "
+            "(the robot through itself)",
+        )  # fmt: skip
     return GateDecision(True, scores)
 
 

@@ -80,6 +80,9 @@ def _stages(**stages) -> dict:
         (_stages(generating={"generator": "wan22", "wan": {"num_frames": 80}}), "4k + 1"),
         (_stages(generating={"generator": "wan22", "wan": {"fp8": True}}), '"settings.stages.generating.wan.fp8"'),
         (_stages(generating={"wan": {"model": "wan22"}}), "for the wan22 generator"),
+        (_stages(generating={"defects": {"rates": {"melting": 0.1}}}), "unknown defects ['melting']"),
+        (_stages(generating={"defects": {"rates": {"flicker": 0.8, "hovering": 0.5}}}), "sum to at most 1"),
+        (_stages(generating={"defects": {"flicker": 0.1}}), '"settings.stages.generating.defects.flicker"'),
         # Paths and URLs are not batch settings: models and endpoints are named from the server's registry.
         (_stages(generating={"wan": {"weights": "/models/wan"}}), '"settings.stages.generating.wan.weights"'),
         (_stages(extracting={"checkpoint": "/etc/passwd"}), '"settings.stages.extracting.checkpoint"'),

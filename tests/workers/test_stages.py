@@ -88,11 +88,15 @@ def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
 def test_an_infeasible_reference_is_rejected_before_any_training(context, store, go2):
     import io
 
-    from pipeline.motion.formats.native import write_native
-    from pipeline.motion.infeasible import skating
+    import numpy as np
 
+    from pipeline.generation.defects import defect_rng, defective_motion
+    from pipeline.motion import Motion
+    from pipeline.motion.formats.native import write_native
+
+    standing = Motion(np.repeat(go2.default_state()[None], 150, axis=0), 50.0)
     buffer = io.BytesIO()
-    write_native(skating(go2), buffer, go2.description.joints)
+    write_native(defective_motion("skating", go2, standing, defect_rng(0)), buffer, go2.description.joints)
     key = store.put_bytes("m00000001/extracting/1/motion.npz", buffer.getvalue())
     track = Track()
     result = track(context("tracking", 1, {"motion": key}, **TINY_TRACKING))
@@ -128,6 +132,18 @@ def test_a_batch_can_tune_the_screening_checks(context, store, go2, tmp_path):
     assert not strict.passed and "no motion" in strict.reason
     lenient = stages.screen(context("screening", inputs=inputs, checks={"min_motion_share": 0.0}))
     assert lenient.passed, lenient.reason
+
+
+def test_a_batch_can_have_the_sim_generator_film_defects_at_its_rates(context, store):
+    import json
+
+    generate = stages.Generate()
+    rates = {"rates": {"flicker": 1.0}}  # every clip: a video model whose light flickers
+    result = generate(context("generating", prompt="nod", resolution_scale=0.25, defects=rates))
+    meta = json.loads(store.get_bytes(result.outputs["video_meta"]))
+    assert meta["extra"]["defect"] == "flicker"
+    clean = generate(context("generating", 2, prompt="nod", resolution_scale=0.25))
+    assert "defect" not in json.loads(store.get_bytes(clean.outputs["video_meta"]))["extra"]
 
 
 def test_the_generation_stage_runs_wan22_when_the_batch_says_so(context, store, tiny_wan22, tmp_path):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
-from dataclasses import replace
 
 import imageio_ffmpeg
 import numpy as np
@@ -18,13 +17,7 @@ from pipeline.generation.render import SceneRenderer
 from pipeline.generation.video_io import VideoError, VideoMeta, read_video, write_mp4
 from pipeline.motion.formats import read_motions
 from pipeline.prompts.proposal import parse_prompt
-from pipeline.robot.camera import Camera
 from pipeline.robot.kinematics import ForwardKinematics
-
-
-@pytest.fixture(scope="module")
-def small_camera(go2):
-    return Camera.from_spec(replace(go2.description.camera, width=416, height=240))
 
 
 @pytest.fixture(scope="module")

@@ -16,9 +16,9 @@ import pytest
 import torch
 
 from pipeline.generation.choreography import Choreographer
+from pipeline.generation.defects import infeasible_set
 from pipeline.motion import Motion
 from pipeline.motion.formats.ai4animation import read_ai4animation
-from pipeline.motion.infeasible import infeasible_set
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.tracking.config import EnvConfig, TrainConfig
 from pipeline.tracking.criteria import TrackingCriteria, judge
@@ -47,6 +47,8 @@ def test_every_infeasible_reference_is_rejected_before_training_with_its_defect(
     assert "does not fall freely" in reasons["hovering"]
     assert "jump" in reasons["high_jump"] and "at most 40 cm" in reasons["high_jump"]
     assert "rad/s" in reasons["too_fast"] and "beyond its motor's" in reasons["too_fast"]
+    assert "into the floor" in reasons["through_floor"]
+    assert "the robot through itself" in reasons["self_collision"]
 
 
 @pytest.mark.parametrize("text", FEASIBLE_PROMPTS)
