@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from api.cli import alignment, control, extraction, generate, motion, robot, run, serve, track, videomodel
+from api.cli import alignment, control, extraction, gates, generate, motion, robot, run, serve, track, videomodel
 from services.logs import configure_logging
 
 app = typer.Typer(
@@ -31,6 +31,7 @@ app.add_typer(control.apikey_app, name="apikey")
 app.add_typer(generate.prompts_app, name="prompts")
 app.add_typer(extraction.keypoints_app, name="keypoints")
 app.add_typer(alignment.app, name="alignment")
+app.add_typer(gates.app, name="gates")
 app.add_typer(videomodel.finetune_app, name="finetune")
 app.add_typer(videomodel.eval_app, name="eval")
 app.command()(extraction.extract)
