@@ -30,6 +30,9 @@ PROMPTS = [
 def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local, tmp_path):
     from pipeline.prompts.proposal import Proposal
 
+    if db.dialect == "sqlite":
+        pytest.skip("one database is enough: the README's first command runs every stage on SQLite (test_cli_run)")
+
     prompts = [records.PromptIn(text, Proposal.written(text).details()) for text, _ in PROMPTS]
     settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)
     quick = BatchSettings.model_validate(with_preset("quick", {"seed": 1})).resolved(settings.deployment())

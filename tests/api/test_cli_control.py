@@ -92,11 +92,12 @@ def test_serve_dispatches_submitted_work_over_ray(tmp_path):
         submitted = _unimo("submit", "sit", "reject this", "wave", env=env_client)
         assert submitted.returncode == 0, submitted.stderr
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            stats = json.loads(_unimo("status", "--json", env=env_client).stdout)
-            if stats["states"]["accepted"] + stats["states"]["rejected"] == 3:
+        while time.monotonic() < deadline:  # polled over HTTP: a CLI process a poll would cost seconds each
+            states = httpx.get(f"{url}/api/v1/stats", headers={"Authorization": f"Bearer {key}"}).json()["states"]
+            if states["accepted"] + states["rejected"] == 3:
                 break
             time.sleep(0.5)
+        stats = json.loads(_unimo("status", "--json", env=env_client).stdout)
         assert stats["states"]["accepted"] == 2 and stats["states"]["rejected"] == 1
         manifest = httpx.get(f"{url}/api/v1/dataset").json()
         assert [m["prompt"] for m in manifest["motions"]] == ["sit", "wave"]

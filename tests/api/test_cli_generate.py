@@ -36,7 +36,8 @@ def test_generate_refuses_a_prompt_it_cannot_play(tmp_path):
 
 
 def test_generate_finetune_set(tmp_path):
-    result = runner.invoke(app, ["generate-finetune-set", "--motions", "1", "--views", "2", "-o", str(tmp_path)])
+    # One clip: the set's layout over several views is tests/pipeline/generation/test_video.py's.
+    result = runner.invoke(app, ["generate-finetune-set", "--motions", "1", "--views", "1", "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
     lines = (tmp_path / "metadata.csv").read_text().splitlines()
-    assert lines[0] == "video,prompt" and len(lines) == 3
+    assert lines[0] == "video,prompt" and len(lines) == 2

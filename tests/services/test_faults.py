@@ -63,6 +63,8 @@ def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
     import ray
     from ray.cluster_utils import Cluster
 
+    if db.dialect == "sqlite":
+        pytest.skip("a cluster's control plane runs on PostgreSQL; the other recovery tests run on both databases")
     if ray.is_initialized():
         ray.shutdown()  # the session's local instance makes way for the cluster
     cluster = Cluster(
