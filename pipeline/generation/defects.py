@@ -28,6 +28,7 @@ from pydantic import ConfigDict
 
 from pipeline.alignment.prompt_defects import PROMPT_DEFECTS, Program
 from pipeline.motion import Motion
+from pipeline.motion.resample import resample
 from pipeline.motion.velocity import joint_velocity
 from pipeline.robot.camera import Camera
 from pipeline.robot.model import Robot
@@ -99,10 +100,8 @@ def too_fast(robot: Robot, motion: Motion, rng: np.random.Generator) -> Motion |
     limits = np.asarray(robot.description.motors.velocity_limits)
     target = rng.uniform(1.1, 1.4)
     for factor in np.geomspace(2.0, 16.0, 16):  # the first speed-up that is fast enough
-        frames = max(2, round((motion.num_frames - 1) / factor) + 1)
-        source = np.linspace(0, motion.num_frames - 1, frames)
-        states = np.stack([np.interp(source, np.arange(motion.num_frames), c) for c in motion.states.T], 1)
-        states[:, 3:7] /= np.linalg.norm(states[:, 3:7], axis=1, keepdims=True)
+        # Played `factor` times faster: the same states at `factor` times the rate, resampled to the clip's own.
+        states = resample(motion.with_states(motion.states, fps=motion.fps * factor), motion.fps).states
         if (np.abs(joint_velocity(motion.with_states(states))) / limits).max() >= target:
             break
     else:
