@@ -10,14 +10,18 @@ from rich.console import Console
 
 from api.cli.common import err, progress_bar
 from pipeline.alignment.corpus import CorpusSettings
-from pipeline.alignment.corpus_file import read_corpus, write_corpus
+from pipeline.alignment.corpus_file import read_corpus, write_corpus, write_extracted_corpus
 from pipeline.alignment.decode import decode
+from pipeline.alignment.extracted_corpus import ExtractedCorpusSettings, Take
 from pipeline.alignment.gate import alignment_gate
 from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser, RecogniserError
-from pipeline.alignment.train import TrainSettings, train
+from pipeline.alignment.train import Corpus, TrainSettings, train
 from pipeline.motion.formats import read_motions
 from pipeline.motion.motion import MotionError
 from pipeline.prompts.proposal import Proposal, ProposalError
+from services.batch_settings import BatchSettings
+from services.presets import with_preset
+from services.settings import Settings
 
 app = typer.Typer(help="The behaviour recogniser: training data, training, and reading a motion.", no_args_is_help=True)
 console = Console()
@@ -36,40 +40,99 @@ def make_data(
     console.print(f"wrote {path}")
 
 
+@app.command("make-extracted")
+def make_extracted(
+    out: Annotated[Path, typer.Option("-o", "--out", help="Corpus folder (an unfinished one is completed)")] = Path(
+        "runs/alignment_extracted"
+    ),
+    clips: Annotated[int, typer.Option(min=2, help="Clips filmed and extracted")] = ExtractedCorpusSettings.clips,
+    seed: Annotated[int, typer.Option(min=0)] = ExtractedCorpusSettings.seed,
+    workers: Annotated[int, typer.Option(min=1, help="Processes, one clip each at a time")] = 2,
+) -> None:
+    """Choreograph random programs, film them with the sim generator and extract them as a batch would
+    (alternately with the default settings and the quick preset's), keeping each frame's labels."""
+    deployment = Settings().deployment()
+    takes = []
+    for preset in (None, "quick"):
+        s = BatchSettings.model_validate(with_preset(preset, {})).resolved(deployment).stages
+        takes.append(Take(s.generating.resolution_scale, s.extracting.fit))
+    keypoints = deployment.keypoint_model(BatchSettings().resolved(deployment).stages.extracting.model)
+    settings = ExtractedCorpusSettings(clips=clips, seed=seed)
+    try:
+        with progress_bar() as progress:
+            task = progress.add_task("filming and extracting", total=clips, note="")
+            path = write_extracted_corpus(
+                out, settings, tuple(takes), keypoints, workers=workers,
+                progress=lambda done, total: progress.update(task, completed=done),
+            )  # fmt: skip
+    except ValueError as exc:
+        _fail(exc)
+    kept, _, made = read_corpus(path)
+    console.print(f"wrote {path}: {len(kept)} of {made['clips']} clips")
+
+
 @app.command("train")
 def train_command(
-    data: Annotated[Path, typer.Option(help="Corpus folder from `unimo alignment make-data`")] = Path(
-        "runs/alignment_corpus"
-    ),
+    data: Annotated[
+        list[Path] | None,
+        typer.Option(help="Corpus folder from `make-data` or `make-extracted`; repeat to train on several"),
+    ] = None,
     out: Annotated[Path, typer.Option("-o", "--out", help="Checkpoint folder (resumes from latest.pt)")] = Path(
         "runs/alignment_model"
     ),
     steps: Annotated[int, typer.Option(min=1)] = TrainSettings.steps,
     batch: Annotated[int, typer.Option(min=1)] = TrainSettings.batch,
     seed: Annotated[int, typer.Option(min=0)] = TrainSettings.seed,
+    init: Annotated[Path | None, typer.Option(help="Start from this recogniser's weights (fine-tuning)")] = None,
 ) -> None:
-    """Train the recogniser; the held-out share of the corpus is scored at every checkpoint."""
-    clips, programs, made = read_corpus(data)
-    recipe = (
-        f"unimo alignment make-data --clips {made['clips']} --seed {made['seed']} --workers {made['workers']}; "
-        f"unimo alignment train --steps {steps} --batch {batch} --seed {seed}"
-    )
+    """Train the recogniser; each corpus's held-out share is scored at every checkpoint."""
+    corpora, recipe, robots = [], [], set()
+    for folder in data or [Path("runs/alignment_corpus")]:
+        try:
+            clips, programs, made = read_corpus(folder)
+        except (OSError, KeyError, ValueError) as exc:
+            _fail(ValueError(f"{folder} is not a recogniser corpus: {exc}"))
+        corpora.append(Corpus(made.get("kind", "choreographed") + ":" + folder.name, clips, programs))
+        robots.add(made["robot"])
+        if made.get("kind") == "extracted":
+            recipe.append(f"unimo alignment make-extracted -o {folder} --clips {made['clips']} --seed {made['seed']}")
+        else:
+            recipe.append(
+                f"unimo alignment make-data -o {folder} --clips {made['clips']} --seed {made['seed']} "
+                f"--workers {made['workers']}"
+            )
+    if len(robots) > 1:
+        _fail(ValueError(f"the corpora were made for different robots: {sorted(robots)}"))
+    line = f"unimo alignment train {' '.join(f'--data {f}' for f in data or [])} --steps {steps} --batch {batch}"
+    line += f" --seed {seed}"
+    if init is not None:
+        try:
+            base = Recogniser.recipe_of(init)
+        except (FileNotFoundError, RecogniserError) as exc:
+            _fail(exc)
+        recipe.insert(0, f"({base}) → {init.name}")
+        line += f" --init {init.name}"
     with progress_bar() as progress:
         task = progress.add_task("training", total=steps, note="")
 
         def report(step: int, total: int, loss: float, evaluation) -> None:
             note = f"loss {loss:.3f}"
             if evaluation is not None:
-                note += f", held-out programs {evaluation.program_accuracy:.0%}"
+                note += ", held-out programs " + ", ".join(
+                    f"{k} {e.program_accuracy:.0%}" for k, e in evaluation.items()
+                )
             progress.update(task, completed=step, note=note)
 
-        path, evaluation = train(
-            clips, programs, out, TrainSettings(steps=steps, batch=batch, seed=seed), made["robot"], recipe, report
-        )
-    console.print(
-        f"wrote {path}: held-out frames {evaluation.frame_accuracy:.1%}, programs {evaluation.program_accuracy:.1%} "
-        f"of {evaluation.clips}"
-    )
+        try:
+            path, evaluation = train(
+                corpora, out, TrainSettings(steps=steps, batch=batch, seed=seed), robots.pop(),
+                "; ".join([*recipe, line]), report, init,
+            )  # fmt: skip
+        except ValueError as exc:
+            _fail(exc)
+    for name, e in evaluation.items():
+        console.print(f"{name}: held-out frames {e.frame_accuracy:.1%}, programs {e.program_accuracy:.1%} of {e.clips}")
+    console.print(f"wrote {path}")
 
 
 @app.command("recognise")

@@ -106,7 +106,7 @@ class Recogniser:
         return path
 
     @staticmethod
-    def load(path: Path) -> Recogniser:
+    def _checkpoint(path: Path) -> dict:
         try:
             ckpt = torch.load(path, map_location="cpu", weights_only=True)
         except FileNotFoundError:
@@ -115,6 +115,16 @@ class Recogniser:
             raise RecogniserError(f"{path} is not a recogniser checkpoint: {type(exc).__name__}") from None
         if not isinstance(ckpt, dict) or ckpt.get("kind") != "behaviour_recogniser":
             raise RecogniserError(f"{path} is not a recogniser checkpoint")
+        return ckpt
+
+    @staticmethod
+    def recipe_of(path: Path) -> str:
+        """The commands that made a checkpoint."""
+        return str(Recogniser._checkpoint(path)["recipe"])
+
+    @staticmethod
+    def load(path: Path) -> Recogniser:
+        ckpt = Recogniser._checkpoint(path)
         if ckpt["labels"] != list(LABELS) or ckpt["lateral"] != list(LATERAL) or ckpt["counts"] != list(COUNTS):
             raise RecogniserError(f"{path} was trained on another vocabulary: retrain it (`unimo alignment train`)")
         if ckpt["features"] != FEATURES:

@@ -1,13 +1,15 @@
-"""Training the behaviour recogniser on a corpus (``pipeline.alignment.corpus_file``), resumable.
+"""Training the behaviour recogniser on corpora (``pipeline.alignment.corpus_file``), resumable.
 
-Every step draws clips, augments them freshly (``augment``), and fits all three heads per frame. The last
-``holdout`` share of the corpus is never trained on: it measures frame accuracy and whole-program accuracy
-(decoded program equal to the clip's own, side and count included) at every checkpoint.
+Every step draws clips, as many from each corpus (choreographed, extracted), augments them freshly
+(``augment``), and fits all three heads per frame. The last ``holdout`` share of each corpus is never trained
+on: it measures frame accuracy and whole-program accuracy (decoded program equal to the clip's own, side and
+count included) at every checkpoint, per corpus. Training can start from another recogniser's weights
+(``init``: fine-tuning the built-in one on new material).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -37,6 +39,13 @@ class TrainSettings:
     save_every: int = 250
     config: RecogniserConfig = field(default_factory=RecogniserConfig)
     augmentation: Augmentation = field(default_factory=Augmentation)
+
+
+@dataclass(frozen=True)
+class Corpus:
+    name: str
+    clips: list[tuple[Motion, FrameLabels]]
+    programs: list[tuple[BehaviourCall, ...]]
 
 
 @dataclass(frozen=True)
@@ -85,19 +94,25 @@ def evaluate(
 
 
 def train(
-    clips: list[tuple[Motion, FrameLabels]],
-    programs: list[tuple[BehaviourCall, ...]],
+    corpora: Sequence[Corpus],
     out: Path,
     settings: TrainSettings,
     robot: str,
     recipe: str,
-    progress: Callable[[int, int, float, Evaluation | None], None] | None = None,
-) -> tuple[Path, Evaluation]:
+    progress: Callable[[int, int, float, dict[str, Evaluation] | None], None] | None = None,
+    init: Path | None = None,
+) -> tuple[Path, dict[str, Evaluation]]:
     """Train (or resume from ``out/latest.pt``) and write ``out/recogniser.pt``; returns it and its holdout
-    evaluation."""
+    evaluation per corpus."""
+    if not corpora or any(len(c.clips) < 2 for c in corpora):
+        raise ValueError("every corpus needs at least two clips (one to train on, one held out)")
     torch.manual_seed(settings.seed)
-    split = len(clips) - max(1, round(settings.holdout * len(clips)))
-    train_clips, held, held_programs = clips[:split], clips[split:], programs[split:]
+    trained, held = [], {}
+    for c in corpora:
+        split = len(c.clips) - max(1, round(settings.holdout * len(c.clips)))
+        trained.append(c.clips[:split])
+        held[c.name] = (c.clips[split:], c.programs[split:])
+    identity = str({**asdict(settings), "corpora": [(c.name, len(c.clips)) for c in corpora], "init": str(init)})
     net = RecogniserNet(settings.config)
     optim = torch.optim.AdamW(net.parameters(), lr=settings.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(optim, settings.lr, total_steps=settings.steps, pct_start=0.05)
@@ -105,16 +120,23 @@ def train(
     latest = out / LATEST
     if latest.exists():
         ckpt = torch.load(latest, map_location="cpu", weights_only=True)
-        if ckpt["settings"] != str(asdict(settings)):
+        if ckpt["settings"] != identity:
             raise ValueError(
-                f"{latest} belongs to a run with other settings: resume with those, or train into another folder"
+                f"{latest} belongs to a run with other settings or data: resume with those, or train into another "
+                "folder"
             )
         net.load_state_dict(ckpt["net"])
         optim.load_state_dict(ckpt["optim"])
         sched.load_state_dict(ckpt["sched"])
         mean, std, start, rng_state = ckpt["mean"].numpy(), ckpt["std"].numpy(), int(ckpt["step"]), ckpt["rng"]
+    elif init is not None:
+        base = Recogniser.load(init)
+        if base.config != settings.config:
+            raise ValueError(f"{init} has another network ({base.config}) than these settings ({settings.config})")
+        net.load_state_dict(base.net.state_dict())
+        mean, std = base.mean, base.std  # the features it learnt to read
     else:
-        mean, std = _normalisation(train_clips)
+        mean, std = _normalisation([clip for part in trained for clip in part])
     rec = Recogniser(net, settings.config, mean, std, robot)
     rng = np.random.default_rng(settings.seed)
     if rng_state is not None:
@@ -122,10 +144,15 @@ def train(
     loss_fn = nn.CrossEntropyLoss(ignore_index=IGNORE)
     evaluation = None
     out.mkdir(parents=True, exist_ok=True)
+    shares = [len(range(i, settings.batch, len(trained))) for i in range(len(trained))]  # as many from each
     for step in range(start, settings.steps):
         net.train()
-        pick = rng.choice(len(train_clips), settings.batch, replace=False)
-        x, (b, lat, c) = _batch([train_clips[i] for i in pick], rec, rng, settings.augmentation)
+        batch = [
+            part[i]
+            for part, k in zip(trained, shares, strict=True)
+            for i in rng.choice(len(part), k, replace=k > len(part))
+        ]
+        x, (b, lat, c) = _batch(batch, rec, rng, settings.augmentation)
         logits = net(x)
         loss = loss_fn(logits[0].flatten(0, 1), b.flatten())
         for head, target, weight in ((logits[1], lat, 0.5), (logits[2], c, 0.5)):
@@ -139,17 +166,17 @@ def train(
         done = step + 1
         if done % settings.save_every == 0 or done == settings.steps:
             net.eval()
-            evaluation = evaluate(rec, held, held_programs)
+            evaluation = {name: evaluate(rec, *clips) for name, clips in held.items()}
             torch.save(
                 {
                     "net": net.state_dict(),
                     "optim": optim.state_dict(),
                     "sched": sched.state_dict(),
-                    "mean": torch.from_numpy(mean),
-                    "std": torch.from_numpy(std),
+                    "mean": torch.from_numpy(np.asarray(mean)),
+                    "std": torch.from_numpy(np.asarray(std)),
                     "step": done,
                     "rng": _rng_list(rng),
-                    "settings": str(asdict(settings)),
+                    "settings": identity,
                 },
                 latest,
             )
@@ -157,7 +184,7 @@ def train(
             progress(done, settings.steps, loss.item(), evaluation if done % settings.save_every == 0 else None)
     net.eval()
     if evaluation is None:
-        evaluation = evaluate(rec, held, held_programs)
+        evaluation = {name: evaluate(rec, *clips) for name, clips in held.items()}
     return rec.save(out / FINAL, recipe), evaluation
 
 

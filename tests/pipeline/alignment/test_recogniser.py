@@ -4,6 +4,7 @@ not its own; the built-in checkpoint reads choreographed programs it never saw."
 from __future__ import annotations
 
 import pickle
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from pipeline.alignment.corpus import CorpusSettings, make_corpus
 from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import alignment_gate
 from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser, RecogniserConfig, RecogniserError
-from pipeline.alignment.train import LATEST, TrainSettings, train
+from pipeline.alignment.train import LATEST, Corpus, TrainSettings, train
 from pipeline.generation.choreography import Choreographer
 from pipeline.prompts.proposal import BehaviourCall, Proposal, parse_prompt
 
@@ -24,11 +25,11 @@ TINY = TrainSettings(steps=4, batch=2, save_every=2, holdout=0.25, config=Recogn
 def corpus(go2):
     clips = make_corpus(go2, CorpusSettings(clips=4, seed=7, max_calls=1))
     programs = [tuple(BehaviourCall(**c) for c in m.meta["calls"]) for m, _ in clips]
-    return clips, programs
+    return [Corpus("choreographed", clips, programs)]
 
 
 def test_training_resumes_where_it_stopped_and_refuses_other_settings(corpus, tmp_path):
-    clips, programs = corpus
+    clips = corpus[0].clips
     steps: list[int] = []
 
     class Stop(Exception):
@@ -40,20 +41,45 @@ def test_training_resumes_where_it_stopped_and_refuses_other_settings(corpus, tm
             raise Stop
 
     with pytest.raises(Stop):
-        train(clips, programs, tmp_path, TINY, "go2", "test", stop_after_3)
+        train(corpus, tmp_path, TINY, "go2", "test", stop_after_3)
     assert torch.load(tmp_path / LATEST, weights_only=True)["step"] == 2  # the last checkpoint
     steps.clear()
-    path, evaluation = train(clips, programs, tmp_path, TINY, "go2", "test", lambda s, *_: steps.append(s))
+    path, evaluation = train(corpus, tmp_path, TINY, "go2", "test", lambda s, *_: steps.append(s))
     assert steps == [3, 4]  # went on from step 2
-    assert evaluation.clips == 1 and 0.0 <= evaluation.frame_accuracy <= 1.0
+    held = evaluation["choreographed"]
+    assert held.clips == 1 and 0.0 <= held.frame_accuracy <= 1.0
     with pytest.raises(ValueError, match="other settings"):
-        train(clips, programs, tmp_path, TrainSettings(steps=5, batch=2), "go2", "test")
+        train(corpus, tmp_path, TrainSettings(steps=5, batch=2), "go2", "test")
+    with pytest.raises(ValueError, match="other settings or data"):
+        train([*corpus, Corpus("more", clips[:2], corpus[0].programs[:2])], tmp_path, TINY, "go2", "test")
     rec = Recogniser.load(path)
     p = rec.probabilities(clips[0][0])
     assert p.behaviour.shape[0] == len(clips[0][1].behaviour) and np.allclose(p.behaviour.sum(1), 1.0, atol=1e-4)
     assert rec.robot == "go2" and all(
         v.dtype == torch.float16 for v in torch.load(path, weights_only=True)["state_dict"].values()
     )
+
+
+def test_training_draws_from_every_corpus_and_can_start_from_another_recogniser(corpus, tmp_path):
+    base, _ = train(corpus, tmp_path / "base", TINY, "go2", "test")
+    second = Corpus("extracted", corpus[0].clips[:2], corpus[0].programs[:2])
+    path, evaluation = train([*corpus, second], tmp_path / "tuned", TINY, "go2", "base then tuned", init=base)
+    assert set(evaluation) == {"choreographed", "extracted"} and evaluation["extracted"].clips == 1
+    start = Recogniser.load(base)
+    tuned = Recogniser.load(path)
+    assert np.array_equal(tuned.mean, start.mean)  # it reads features as the recogniser it started from
+    assert Recogniser.recipe_of(path) == "base then tuned"
+    with pytest.raises(ValueError, match="another network"):
+        train(
+            corpus,
+            tmp_path / "other",
+            replace(TINY, config=RecogniserConfig(hidden=8, layers=1)),
+            "go2",
+            "t",
+            init=base,
+        )
+    with pytest.raises(ValueError, match="at least two clips"):
+        train([Corpus("one", corpus[0].clips[:1], corpus[0].programs[:1])], tmp_path / "x", TINY, "go2", "t")
 
 
 def test_files_that_are_not_a_recogniser_are_refused(tmp_path):
