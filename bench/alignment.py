@@ -129,10 +129,7 @@ def main() -> None:
     generator = SimGenerator(robot)
     with tempfile.TemporaryDirectory() as tmp:
         for name, (scale, fit) in settings.items():
-            camera = robot.canonical_camera
-            camera = replace(
-                camera, width=int(camera.width * scale) // 2 * 2, height=int(camera.height * scale) // 2 * 2
-            )
+            camera = robot.canonical_camera.scaled(scale)  # as the generating stage scales it
             rows, t0 = [], time.perf_counter()
             for i, proposal in enumerate(proposals):
                 made = generator.generate(proposal, None, camera, 3000 + i, Path(tmp) / f"{name}{i}")

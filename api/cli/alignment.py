@@ -95,7 +95,8 @@ def train_command(
         corpora.append(Corpus(made.get("kind", "choreographed") + ":" + folder.name, clips, programs))
         robots.add(made["robot"])
         if made.get("kind") == "extracted":
-            recipe.append(f"unimo alignment make-extracted -o {folder} --clips {made['clips']} --seed {made['seed']}")
+            made_clips = f"--clips {made['finished']} --seed {made['seed']}"
+            recipe.append(f"unimo alignment make-extracted -o {folder} {made_clips}")
         else:
             recipe.append(
                 f"unimo alignment make-data -o {folder} --clips {made['clips']} --seed {made['seed']} "

@@ -4,7 +4,8 @@
 lengths, the label arrays back to back at FEATURE_FPS with ``label_frames`` (clips,), ``programs`` (JSON:
 each clip's behaviour calls) and ``settings`` (JSON: how the corpus was made, with its ``kind``). An extracted
 corpus also keeps ``indices`` (which of its clips are in) and ``skipped`` (JSON: index → why not), so that an
-interrupted run resumes where it stopped.
+interrupted run resumes where it stopped; ``read_corpus`` then reports how many of its clips were
+``finished`` (made or skipped: a recipe names that many).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def write_extracted_corpus(
     skipped: dict[int, str] = {}
     if path.exists():
         before = read_corpus(path)[2]
+        before.pop("finished", None)  # how far it got, not how it was made
         if {**before, "clips": settings.clips} != made:
             raise ValueError(
                 f"{path} holds a corpus made with other settings: {before}; complete it or use another folder"
@@ -124,6 +126,8 @@ def read_corpus(path: Path) -> tuple[list[tuple[Motion, FrameLabels]], list[tupl
         labels = [np.split(z[k].astype(np.int64), cut) for k in ("behaviour", "lateral", "count")]
         programs = [tuple(BehaviourCall(**c) for c in p) for p in json.loads(str(z["programs"]))]
         settings = json.loads(str(z["settings"]))
+        if "indices" in z:
+            settings["finished"] = len(z["indices"]) + len(json.loads(str(z["skipped"])))
     if not programs:
         return [], [], settings
     clips = [(Motion(s, FPS), FrameLabels(b, lat, c)) for s, b, lat, c in zip(states, *labels, strict=True)]

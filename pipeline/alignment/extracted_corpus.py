@@ -112,16 +112,23 @@ def make_extracted_clips(
     robot: str = "go2",
     done: Callable[[ExtractedClip], None] | None = None,
 ) -> list[ExtractedClip]:
-    """Clips ``indices`` in ``workers`` processes (spawned: mujoco's GL context and torch do not survive a fork),
-    in the order given; ``done`` hears of each as it is returned."""
+    """Clips ``indices`` in ``workers`` processes (spawned: mujoco's GL context and torch do not survive a fork;
+    one worker is this process), in the order given; ``done`` hears of each as it is returned."""
     if not takes:
         raise ValueError("at least one take is needed")
-    context = multiprocessing.get_context("spawn")
-    init = (robot, settings, takes, keypoints)
     made: list[ExtractedClip] = []
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=init) as pool:
-        for clip in pool.map(_make, indices):
+
+    def collect(clips) -> list[ExtractedClip]:
+        for clip in clips:
             made.append(clip)
             if done is not None:
                 done(clip)
-    return made
+        return made
+
+    if workers == 1:
+        maker = ClipMaker(load_robot(robot), settings, takes, keypoints)
+        return collect(maker.make(i) for i in indices)
+    context = multiprocessing.get_context("spawn")
+    init = (robot, settings, takes, keypoints)
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=init) as pool:
+        return collect(pool.map(_make, indices))

@@ -25,7 +25,7 @@ def test_an_extracted_corpus_keeps_its_labels_and_completes_only_what_is_missing
         progress=lambda done, total: made.append(done),
     )  # fmt: skip
     clips, programs, info = read_corpus(path)
-    assert made == [1, 2] and len(clips) == 2 and info["kind"] == "extracted"
+    assert made == [1, 2] and len(clips) == 2 and info["kind"] == "extracted" and info["finished"] == 2
     for (motion, labels), program in zip(clips, programs, strict=True):
         assert len(trajectory_features(motion)) == len(labels.behaviour)  # a label for every frame read
         shown = {LABELS[i] for i in np.unique(labels.behaviour)}
