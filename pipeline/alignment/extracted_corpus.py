@@ -10,15 +10,12 @@ chosen by the clip's index; clip ``i`` is the same whatever the number of worker
 
 from __future__ import annotations
 
-import multiprocessing
 import tempfile
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from pipeline.alignment.corpus import FrameLabels, frame_labels, random_program
 from pipeline.alignment.features import FEATURE_FPS
@@ -31,6 +28,7 @@ from pipeline.generation.choreography.solver import Choreographer
 from pipeline.generation.video_io import VideoError
 from pipeline.motion.motion import Motion
 from pipeline.motion.resample import resample
+from pipeline.process_pool import map_in_processes
 from pipeline.prompts.proposal import Proposal
 from pipeline.robot.model import Robot, load_robot
 
@@ -89,18 +87,10 @@ def _cut(labels: FrameLabels, motion: Motion) -> FrameLabels:
     return FrameLabels(*(getattr(labels, f)[:kept] for f in ("behaviour", "lateral", "count")))
 
 
-_MAKER: ClipMaker | None = None
-
-
-def _start_worker(robot: str, settings: ExtractedCorpusSettings, takes: tuple[Take, ...], keypoints: Path) -> None:
-    global _MAKER
-    torch.set_num_threads(1)  # one process a core
-    _MAKER = ClipMaker(load_robot(robot), settings, takes, keypoints)
-
-
-def _make(index: int) -> ExtractedClip:
-    assert _MAKER is not None
-    return _MAKER.make(index)
+def _maker(
+    robot: str, settings: ExtractedCorpusSettings, takes: tuple[Take, ...], keypoints: Path
+) -> Callable[[int], ExtractedClip]:
+    return ClipMaker(load_robot(robot), settings, takes, keypoints).make
 
 
 def make_extracted_clips(
@@ -112,8 +102,8 @@ def make_extracted_clips(
     robot: str = "go2",
     done: Callable[[ExtractedClip], None] | None = None,
 ) -> list[ExtractedClip]:
-    """Clips ``indices`` in ``workers`` processes (spawned: mujoco's GL context and torch do not survive a fork;
-    one worker is this process), in the order given; ``done`` hears of each as it is returned."""
+    """Clips ``indices`` in ``workers`` processes (one worker is this process), in the order given; ``done``
+    hears of each as it is returned."""
     if not takes:
         raise ValueError("at least one take is needed")
     made: list[ExtractedClip] = []
@@ -125,10 +115,8 @@ def make_extracted_clips(
                 done(clip)
         return made
 
-    if workers == 1:
-        maker = ClipMaker(load_robot(robot), settings, takes, keypoints)
-        return collect(maker.make(i) for i in indices)
-    context = multiprocessing.get_context("spawn")
     init = (robot, settings, takes, keypoints)
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=init) as pool:
-        return collect(pool.map(_make, indices))
+    if workers == 1:
+        make = _maker(*init)
+        return collect(make(i) for i in indices)
+    return collect(map_in_processes(_maker, init, indices, workers))

@@ -5,16 +5,12 @@ so that each gate's own recall is measured as well as the pipeline's."""
 
 from __future__ import annotations
 
-import multiprocessing
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import torch
 
 from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
@@ -33,6 +29,7 @@ from pipeline.generation.choreography import ChoreographyError
 from pipeline.generation.defects import DefectNotApplicable
 from pipeline.generation.settings import GenerationSettings
 from pipeline.generation.video_io import VideoError, read_clip
+from pipeline.process_pool import map_in_processes
 from pipeline.prompts.proposal import Proposal
 from pipeline.robot.model import Robot, load_robot
 from pipeline.tracking.feasibility import check_reference
@@ -139,18 +136,10 @@ class GateBench:
         return proposal, out
 
 
-_BENCH: GateBench | None = None
-
-
-def _start_worker(robot: str, stages: BenchStages, keypoint_model: Path, recogniser: Path) -> None:
-    global _BENCH
-    torch.set_num_threads(1)  # one process a core
-    _BENCH = GateBench(load_robot(robot), stages, keypoint_model, recogniser)
-
-
-def _run_one(clip: CorpusClip) -> ClipOutcome:
-    assert _BENCH is not None
-    return _BENCH.run(clip)
+def _bench(
+    robot: str, stages: BenchStages, keypoint_model: Path, recogniser: Path
+) -> Callable[[CorpusClip], ClipOutcome]:
+    return GateBench(load_robot(robot), stages, keypoint_model, recogniser).run
 
 
 def run_corpus(
@@ -164,12 +153,10 @@ def run_corpus(
 ) -> list[ClipOutcome]:
     """Every clip through ``GateBench.run`` in ``workers`` processes (each loads the models once), in corpus
     order whatever order they finish in."""
-    context = multiprocessing.get_context("spawn")  # mujoco's GL context and torch do not survive a fork
     init = (robot, stages, keypoint_model, recogniser)
     outcomes: list[ClipOutcome] = []
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=init) as pool:
-        for outcome in pool.map(_run_one, clips):
-            outcomes.append(outcome)
-            if progress is not None:
-                progress(outcome)
+    for outcome in map_in_processes(_bench, init, clips, workers):
+        outcomes.append(outcome)
+        if progress is not None:
+            progress(outcome)
     return outcomes
