@@ -32,10 +32,12 @@ from pipeline.alignment.corpus import Augmentation, augment, frame_labels, rando
 from pipeline.alignment.decode import decode, summarise
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.prompt_defects import PROMPT_DEFECTS
-from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser
+from pipeline.alignment.recogniser import Recogniser
+from pipeline.alignment.weights import DEFAULT_RECOGNISER
 from pipeline.extraction.extract import extract
 from pipeline.extraction.fitting import FitSettings
-from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT, KeypointDetector
+from pipeline.extraction.keypoints import KeypointDetector
+from pipeline.extraction.weights import DEFAULT_CHECKPOINT
 from pipeline.generation.backend import SimGenerator
 from pipeline.generation.choreography import Choreographer
 from pipeline.motion import Motion

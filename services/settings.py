@@ -9,8 +9,8 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from workers.contract import StageResources
 from workers.deployment import Deployment, Endpoint, ModelFiles, RobotSource
-from workers.stage_specs import StageResources
 
 
 class Settings(BaseSettings):

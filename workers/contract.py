@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from typing import Any
 
@@ -137,6 +137,23 @@ class StageSpec:
     @property
     def is_actor(self) -> bool:
         return isinstance(self.fn, type)
+
+
+@dataclass(frozen=True)
+class StageResources:
+    """What a deployment asks Ray for per try of one stage; unset fields keep the spec's own."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    num_cpus: float | None = None
+    num_gpus: float | None = None
+    resources: dict[str, float] | None = None  # custom resources pin a stage to a worker group
+    actors: int | None = None
+    max_concurrency: int | None = None
+    max_duration_s: float | None = None
+
+    def overrides(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
 
 
 class ContractError(ValueError):

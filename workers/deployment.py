@@ -14,8 +14,8 @@ from typing import TypeVar
 
 from pydantic import ConfigDict
 
-from pipeline.alignment.recogniser import DEFAULT_RECOGNISER
-from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
+from pipeline.alignment.weights import DEFAULT_RECOGNISER
+from pipeline.extraction.weights import DEFAULT_CHECKPOINT
 
 T = TypeVar("T")
 BUILTIN_MODEL = "default"  # our own weights of each kind, in the repo

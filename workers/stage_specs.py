@@ -9,10 +9,7 @@ resources such as ``{"gpu_tracking": 1}`` pin them to their worker group).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
-from typing import Any
-
-from pydantic import ConfigDict
+from dataclasses import replace
 
 from pipeline.alignment.gate import AlignmentSettings
 from pipeline.extraction.extract import ExtractionSettings
@@ -23,7 +20,7 @@ from pipeline.generation.settings import GenerationSettings
 from pipeline.tracking.config import TrackingSettings
 from workers import stages, tracking
 from workers.contract import Artifact as A
-from workers.contract import StageSpec
+from workers.contract import StageResources, StageSpec
 
 # Small CPU shares by default: actors hold theirs for life, and on a 2-core laptop seven stages must fit.
 PRODUCT_STAGES: tuple[StageSpec, ...] = (
@@ -51,23 +48,6 @@ PRODUCT_STAGES: tuple[StageSpec, ...] = (
         max_duration_s=6 * 3600.0,  # a pack of motions at the paper's budget
     ),
 )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class StageResources:
-    """What a deployment asks Ray for per try of one stage; unset fields keep the spec's own."""
-
-    __pydantic_config__ = ConfigDict(extra="forbid")
-
-    num_cpus: float | None = None
-    num_gpus: float | None = None
-    resources: dict[str, float] | None = None  # custom resources pin a stage to a worker group
-    actors: int | None = None
-    max_concurrency: int | None = None
-    max_duration_s: float | None = None
-
-    def overrides(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
 
 
 def product_stages(

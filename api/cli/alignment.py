@@ -14,8 +14,9 @@ from pipeline.alignment.corpus_file import read_corpus, write_corpus, write_extr
 from pipeline.alignment.decode import decode
 from pipeline.alignment.extracted_corpus import ExtractedCorpusSettings, Take
 from pipeline.alignment.gate import alignment_gate
-from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser, RecogniserError
+from pipeline.alignment.recogniser import Recogniser, RecogniserError
 from pipeline.alignment.train import Corpus, TrainSettings, train
+from pipeline.alignment.weights import DEFAULT_RECOGNISER
 from pipeline.motion.formats import read_motions
 from pipeline.motion.motion import MotionError
 from pipeline.prompts.proposal import Proposal, ProposalError

@@ -14,7 +14,6 @@ from api.cli.common import err, progress_bar
 from pipeline.extraction.extract import extract as run_extraction
 from pipeline.extraction.fit_file import FitRecord, save_fit
 from pipeline.extraction.keypoints import (
-    DEFAULT_CHECKPOINT,
     KeypointDataset,
     KeypointDetector,
     ModelConfig,
@@ -22,6 +21,7 @@ from pipeline.extraction.keypoints import (
     train,
 )
 from pipeline.extraction.synthetic import SynthSettings, make_dataset
+from pipeline.extraction.weights import DEFAULT_CHECKPOINT
 from pipeline.generation.video_io import VideoError, VideoMeta
 from pipeline.motion.formats.native import write_native
 from pipeline.robot.camera import Camera

@@ -19,8 +19,6 @@ from pipeline.alignment.corpus import COUNTS, LABELS, LATERAL
 from pipeline.alignment.features import FEATURE_FPS, FEATURES, trajectory_features
 from pipeline.motion.motion import Motion
 
-DEFAULT_RECOGNISER = Path(__file__).parent / "weights" / "behaviour_recogniser.pt"
-
 
 class RecogniserError(ValueError):
     """A checkpoint that is not a recogniser, or one made for other labels or another robot."""

@@ -23,7 +23,6 @@ from pipeline.extraction.synthetic import crop_box, crop_image
 
 STRIDE = 4
 # The default model: trained by this module on its own renders (see README, "Extraction"); float16 on disk.
-DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "go2_keypoints.pt"
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ def test_make_data_train_on_two_corpora_from_the_builtin_recogniser_and_recognis
         made = runner.invoke(app, ["alignment", "make-data", "-o", str(folder), "--clips", "4", "--seed", seed,
                                    "--workers", "1"])  # fmt: skip
         assert made.exit_code == 0, made.output
-    from pipeline.alignment.recogniser import DEFAULT_RECOGNISER
+    from pipeline.alignment.weights import DEFAULT_RECOGNISER
 
     trained = runner.invoke(
         app,

@@ -5,6 +5,8 @@ a local cluster node (no CUDA needed); what is checked is where the runner's act
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections import Counter
 
 import pytest
@@ -95,3 +97,15 @@ def test_the_embedded_ray_runs_nothing_for_a_caller_without_its_token(tmp_path):
             assert "AuthenticationError" in intruder.stderr
     finally:
         owner.communicate("\n", timeout=60)  # the owner shuts its Ray down
+
+
+def test_a_worker_loads_the_contract_and_our_motion_format_without_the_ml_stack():
+    """Every Ray worker imports the stage contract and the runtime; torch, MuJoCo and Warp load only where a
+    stage uses them, so starting a worker for a light stage costs under a second, not the seconds they take."""
+    code = (
+        "import sys, workers.runtime, workers.contract, pipeline.motion.formats.native;"
+        "print(sorted({'torch', 'mujoco', 'warp'} & set(sys.modules)))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=os.getcwd())
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"

@@ -11,8 +11,9 @@ from pydantic import TypeAdapter, ValidationError
 
 from pipeline.extraction.fit_file import FitRecord, save_fit
 from workers import stages
+from workers.contract import StageResources
 from workers.deployment import Deployment, ModelFiles
-from workers.stage_specs import StageResources, product_stages
+from workers.stage_specs import product_stages
 from workers.tracking import Track
 
 

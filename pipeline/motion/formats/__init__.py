@@ -9,15 +9,17 @@ from __future__ import annotations
 import zipfile
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.motion.formats.ai4animation import read_ai4animation
-from pipeline.motion.formats.beyondmimic import is_beyondmimic, read_beyondmimic, write_beyondmimic
 from pipeline.motion.formats.native import is_native, read_native, write_native
-from pipeline.motion.formats.quad_imaginarium import read_quad_imaginarium, write_quad_imaginarium
 from pipeline.motion.motion import Motion, MotionError
-from pipeline.robot.model import Robot
+
+# The other formats load torch and MuJoCo (kinematics, rotations): they are imported where a file of theirs
+# is met, so a process that only reads and writes our own motions (a Ray worker, the control plane) stays light.
+if TYPE_CHECKING:
+    from pipeline.robot.model import Robot
 
 
 class MotionFormat(StrEnum):
@@ -37,6 +39,8 @@ def read_motions(path: str | Path, anchor_body: str = "base") -> list[Motion]:
         raise MotionError(f"{path}: no such file")
     suffix = path.suffix.lower()
     if suffix == ".npz":
+        from pipeline.motion.formats.beyondmimic import is_beyondmimic, read_beyondmimic
+
         try:
             with np.load(path, allow_pickle=False) as data:
                 native, beyondmimic = is_native(data), is_beyondmimic(data)
@@ -48,8 +52,12 @@ def read_motions(path: str | Path, anchor_body: str = "base") -> list[Motion]:
             return [read_beyondmimic(path, anchor_body)]
         raise MotionError(f"{path}: npz is neither a unimo motion nor a BeyondMimic motion")
     if suffix == ".pkl":
+        from pipeline.motion.formats.quad_imaginarium import read_quad_imaginarium
+
         return read_quad_imaginarium(path)
     if suffix in (".txt", ".json"):
+        from pipeline.motion.formats.ai4animation import read_ai4animation
+
         return [read_ai4animation(path)]
     raise MotionError(f"{path}: unknown motion file type {suffix!r} (expected one of {MOTION_SUFFIXES})")
 
@@ -79,8 +87,12 @@ def write_motion(motion: Motion, path: str | Path, fmt: MotionFormat, robot: Rob
         write_native(motion, path, robot.description.joints)
         return Path(path)
     if fmt is MotionFormat.BEYONDMIMIC:
+        from pipeline.motion.formats.beyondmimic import write_beyondmimic
+
         return write_beyondmimic(motion, robot, path)
     if fmt is MotionFormat.QUAD_IMAGINARIUM:
+        from pipeline.motion.formats.quad_imaginarium import write_quad_imaginarium
+
         return write_quad_imaginarium([motion], robot, path)
     raise MotionError(f"writing {fmt} is not supported; it is an import-only format")
 

@@ -12,7 +12,7 @@ from pipeline.alignment.corpus_file import read_corpus, write_extracted_corpus
 from pipeline.alignment.extracted_corpus import ExtractedCorpusSettings, Take
 from pipeline.alignment.features import trajectory_features
 from pipeline.extraction.fitting import FitSettings
-from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
+from pipeline.extraction.weights import DEFAULT_CHECKPOINT
 
 TINY_TAKES = (Take(0.25, FitSettings(iterations=8, contact_iterations=4)),)  # a quarter-size clip, a short fit
 

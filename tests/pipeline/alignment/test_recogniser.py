@@ -13,8 +13,9 @@ import torch
 from pipeline.alignment.corpus import CorpusSettings, make_corpus
 from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import alignment_gate
-from pipeline.alignment.recogniser import DEFAULT_RECOGNISER, Recogniser, RecogniserConfig, RecogniserError
+from pipeline.alignment.recogniser import Recogniser, RecogniserConfig, RecogniserError
 from pipeline.alignment.train import LATEST, Corpus, TrainSettings, train
+from pipeline.alignment.weights import DEFAULT_RECOGNISER
 from pipeline.generation.choreography import Choreographer
 from pipeline.prompts.proposal import BehaviourCall, Proposal, parse_prompt
 

@@ -115,7 +115,7 @@ def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp
 
 
 def test_the_built_in_model_finds_the_landmarks_of_a_render(go2):
-    from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
     from pipeline.generation.choreography import Choreographer
     from pipeline.generation.render import SceneRenderer
     from pipeline.prompts.proposal import parse_prompt

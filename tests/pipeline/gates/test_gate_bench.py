@@ -12,10 +12,10 @@ from dataclasses import replace
 import pytest
 
 from pipeline.alignment.gate import AlignmentSettings
-from pipeline.alignment.recogniser import DEFAULT_RECOGNISER
+from pipeline.alignment.weights import DEFAULT_RECOGNISER
 from pipeline.extraction.extract import ExtractionSettings
 from pipeline.extraction.fitting import FitSettings
-from pipeline.extraction.keypoints import DEFAULT_CHECKPOINT
+from pipeline.extraction.weights import DEFAULT_CHECKPOINT
 from pipeline.gates.bench.corpus import CorpusClip, composition, plan_corpus
 from pipeline.gates.bench.report import summarise, table
 from pipeline.gates.bench.run import GATES, BenchStages, GateBench

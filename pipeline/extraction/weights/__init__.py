@@ -1,0 +1,6 @@
+"""The built-in keypoint model's weights, made by our own code (recipe in the README). Where they are is known
+without loading the model's code, so the control plane and the stage contract name them without torch."""
+
+from pathlib import Path
+
+DEFAULT_CHECKPOINT = Path(__file__).parent / "go2_keypoints.pt"
