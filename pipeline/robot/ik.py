@@ -40,17 +40,19 @@ def solve_feet(
     steps = len(q)
 
     def feet(joints: torch.Tensor) -> torch.Tensor:
-        return fk.feet(torch.cat([root, joints], dim=-1))
+        return fk.feet(torch.cat([root.repeat(len(joints) // steps, 1), joints], dim=-1))
 
     eye = torch.eye(3, dtype=dtype)
     for _ in range(iterations):
-        current = feet(q)
-        error = targets - current  # (T, 4, 3)
-        jac = torch.empty(steps, 4, 3, 3, dtype=dtype)  # [t, leg, xyz, joint-kind]
+        # The joints and their three bumped copies in one forward-kinematics pass: the pass is a chain of small
+        # per-body products, so its cost is mostly per call, not per row.
+        probes = q.repeat(4, 1, 1)  # (4, T, 12): as they are, then each joint kind bumped
         for k in range(3):
-            bumped = q.clone()
-            bumped[:, k::3] += eps
-            jac[..., k] = (feet(bumped) - current) / eps
+            probes[k + 1, :, k::3] += eps
+        at = feet(probes.reshape(4 * steps, 12)).reshape(4, steps, 4, 3)
+        current = at[0]
+        error = targets - current  # (T, 4, 3)
+        jac = ((at[1:] - current) / eps).permute(1, 2, 3, 0)  # [t, leg, xyz, joint-kind]
         jt = jac.transpose(-1, -2)
         step = torch.linalg.solve(jt @ jac + damping * eye, jt @ error.unsqueeze(-1)).squeeze(-1)  # (T, 4, 3)
         step = step.clamp(-0.5, 0.5)
