@@ -22,7 +22,6 @@ from torch import nn
 from pipeline.extraction.synthetic import crop_box, crop_image
 
 STRIDE = 4
-# The default model: trained by this module on its own renders (see README, "Extraction"); float16 on disk.
 
 
 @dataclass(frozen=True)
