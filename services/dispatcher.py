@@ -381,7 +381,7 @@ class Dispatcher:
                 self.in_flight.pop(ref, None)
 
     def _enforce_deadlines(self) -> None:
-        """A try running longer than its stage's ``max_duration_s`` is stopped and fails."""
+        """A try unfinished ``max_duration_s`` after its submission (queueing included) is stopped and fails."""
         now = time.monotonic()
         for ref, item in list(self.in_flight.items()):
             limit = self.specs[item.stage].max_duration_s

@@ -132,7 +132,9 @@ class StageSpec:
     resources: dict[str, float] = field(default_factory=dict)
     actors: int = 1  # actor pool size, for class stages
     max_concurrency: int = 1  # tries one actor runs at once (several motions per GPU)
-    max_duration_s: float = 3600.0  # a try still running after this fails (and is stopped)
+    # A try not finished this long after its submission fails and is stopped; time spent waiting for a worker or
+    # an actor slot counts (Ray does not say when a queued try starts).
+    max_duration_s: float = 3600.0
 
     @property
     def is_actor(self) -> bool:
