@@ -63,3 +63,16 @@ def test_the_installed_entry_point_runs():
     result = subprocess.run([*cmd, "motion", "stats", str(MOCAP_DIR)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "pace1" in result.stdout
+
+
+def test_a_control_command_starts_without_the_pipelines_imports():
+    """A command's module loads when it runs: `unimo status` does not pay torch's, MuJoCo's and Warp's imports,
+    which only the pipeline's commands need."""
+    code = (
+        "import sys; from typer.testing import CliRunner; from api.cli.main import app;"
+        "result = CliRunner().invoke(app, ['status', '--help']); assert result.exit_code == 0, result.output;"
+        "print(sorted({'torch', 'mujoco', 'warp'} & set(sys.modules)))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
