@@ -31,7 +31,11 @@ def map_in_processes(
     make: Callable[..., Callable[[Any], Any]], args: tuple, items: Iterable[Any], workers: int
 ) -> Iterator[Any]:
     """``make(*args)`` (a module-level function: it travels by name) in each of ``workers`` processes, then every
-    item through what it returned, yielded in the order given whatever order they finish in."""
+    item through what it returned, yielded in the order given whatever order they finish in. One worker is this
+    process: nothing to spawn or to load twice."""
+    if workers == 1:
+        yield from map(make(*args), items)
+        return
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_start, initargs=(make, args)) as pool:
         yield from pool.map(_call, items)

@@ -107,16 +107,8 @@ def make_extracted_clips(
     if not takes:
         raise ValueError("at least one take is needed")
     made: list[ExtractedClip] = []
-
-    def collect(clips) -> list[ExtractedClip]:
-        for clip in clips:
-            made.append(clip)
-            if done is not None:
-                done(clip)
-        return made
-
-    init = (robot, settings, takes, keypoints)
-    if workers == 1:
-        make = _maker(*init)
-        return collect(make(i) for i in indices)
-    return collect(map_in_processes(_maker, init, indices, workers))
+    for clip in map_in_processes(_maker, (robot, settings, takes, keypoints), indices, workers):
+        made.append(clip)
+        if done is not None:
+            done(clip)
+    return made
