@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent set-up on a fresh Debian machine: system libraries for offscreen MuJoCo rendering,
 # a virtual environment in .venv, torch (the local CPU wheel, installed first so that nothing pulls
-# a CUDA build), then the project with the exact pins of pyproject.toml (the one place for pins).
+# a CUDA build), then the project with the exact pins of pyproject.toml (the one place for pins), by uv.
 #   bash infra/setup.sh        # what `unimo` needs to run
 #   bash infra/setup.sh dev    # plus the test and lint tools
 set -euo pipefail
@@ -32,6 +32,8 @@ stamp=.venv/.unimo-installed
 want="$(sha256sum pyproject.toml | cut -c1-16) $target"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   echo "setup: installing the project ($target)"
-  .venv/bin/pip install -q --disable-pip-version-check -e "$target"
+  installer_pin=$(grep -oE '^installer = "[^"]+"' pyproject.toml | cut -d'"' -f2)
+  .venv/bin/pip install -q --disable-pip-version-check "$installer_pin"
+  .venv/bin/uv pip install -q --python .venv/bin/python -e "$target"
   echo "$want" > "$stamp"
 fi

@@ -17,7 +17,6 @@ if ! pg_isready -q -h 127.0.0.1 -p 5432 2>/dev/null; then
   psql -h 127.0.0.1 -U postgres -tAc "SELECT 1 FROM pg_database WHERE datname='test'" | grep -q 1 \
     || psql -h 127.0.0.1 -U postgres -c "CREATE DATABASE test" >/dev/null
 fi
-export WARP_CACHE_PATH=${WARP_CACHE_PATH:-$HOME/.cache/unimo/warp}
 .venv/bin/ruff check .
 .venv/bin/ruff format --check . >/dev/null || { echo "ruff format would change files: run .venv/bin/ruff format ."; exit 1; }
 .venv/bin/python -m pytest "$@"

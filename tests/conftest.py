@@ -9,8 +9,14 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, text
 
+# Compiled kernels outlive the run and /tmp, for every test and the Ray workers they start: Warp's (≈ 90 s to
+# build cold on 2 cores) and inductor's (≈ 60 s).
+_CACHE = Path.home() / ".cache" / "unimo"
+os.environ.setdefault("WARP_CACHE_PATH", str(_CACHE / "warp"))
+os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(_CACHE / "inductor"))
+
 # Importing pipeline first picks the offscreen GL backend (EGL, else OSMesa) before mujoco loads.
-from pipeline.robot.sampling import random_states  # noqa: F401 - re-exported for the tests
+from pipeline.robot.sampling import random_states  # noqa: E402, F401 - re-exported for the tests
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("UNIMO_SHARED", REPO.parent / "shared"))

@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import io
-import os
 
 import numpy as np
 import pytest
@@ -15,8 +14,6 @@ from workers.artifacts import ArtifactStore
 from workers.contract import StageContext
 from workers.deployment import Deployment
 from workers.stage_specs import PRODUCT_STAGES
-
-os.environ.setdefault("WARP_CACHE_PATH", os.path.expanduser("~/.cache/unimo/warp"))
 
 
 @pytest.fixture

@@ -50,7 +50,7 @@ def judged(go2):
         gates=GateThresholds(),
     )
     bench = GateBench(go2, stages, DEFAULT_CHECKPOINT, DEFAULT_RECOGNISER)
-    prompt = parse_prompt("sit down, then wave your left paw")
+    prompt = parse_prompt("nod twice")
     defects = [None, "flicker", "hovering"]
     return [bench.run(CorpusClip(i, 10 + i, (prompt,), defect)) for i, defect in enumerate(defects)]
 

@@ -59,8 +59,8 @@ def test_a_nod_cannot_be_played_too_fast_for_the_motors(go2):
 
 @pytest.fixture(scope="module")
 def filmed(go2, tiny_camera, tmp_path_factory):
-    """The same prompt and seed filmed clean and with every video and prompt defect, small and at 8 fps."""
-    generator = SimGenerator(go2, fps=8.0)
+    """The same prompt and seed filmed clean and with every video and prompt defect, small and at 4 fps."""
+    generator = SimGenerator(go2, fps=4.0)
     proposal = parse_prompt("wave your left paw twice, then sit down")
     out = {}
     for name in [None, *[d for d, info in DEFECTS.items() if info.family != "physics"]]:

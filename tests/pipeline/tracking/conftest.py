@@ -1,13 +1,9 @@
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
 from pipeline.motion import Motion
-
-os.environ.setdefault("WARP_CACHE_PATH", os.path.expanduser("~/.cache/unimo/warp"))
 
 
 @pytest.fixture(scope="session")

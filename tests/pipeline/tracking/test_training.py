@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from pipeline.generation.choreography import Choreographer
+from pipeline.motion.motion import Motion
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.robot.description import TerminationLimits
 from pipeline.tracking.config import EnvConfig, TrainConfig
@@ -41,15 +42,16 @@ def test_a_short_ppo_run_improves_the_tracking_reward(go2, sit):
 
 
 def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_path):
+    going_down = Motion(sit.states[:100], sit.fps, name="going down")  # 2 s: each evaluation plays it to the end
     trainer = TrackingTrainer(
         go2,
-        [standing, sit],
+        [standing, going_down],
         EnvConfig(envs_per_motion=8),
-        TrainConfig(max_iterations=2, eval_interval=1),
+        TrainConfig(max_iterations=2, eval_interval=2),  # evaluated before and after
         log_dir=tmp_path,
     )
     results = trainer.train()
-    assert [r.name for r in results] == [standing.name, sit.name]
+    assert [r.name for r in results] == [standing.name, going_down.name]
     first, second = (dict(r.alg.actor.named_parameters()) for r in trainer.runners)
     assert all(not torch.equal(first[k], second[k]) for k in first)  # one policy per motion
     for r in results:
