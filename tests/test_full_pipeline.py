@@ -31,7 +31,7 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
     from pipeline.prompts.proposal import Proposal
 
     if db.dialect == "sqlite":
-        pytest.skip("one database is enough: the README's first command runs every stage on SQLite (test_cli_run)")
+        pytest.skip("one database is enough for every stage: the dispatcher, record and fault tests run on both")
 
     prompts = [records.PromptIn(text, Proposal.written(text).details()) for text, _ in PROMPTS]
     settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)

@@ -9,13 +9,11 @@ similarity to the appearance bank (the quantity the IC loss pushes up). Extracto
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 import torch
 
 from pipeline.generation.video_io import read_video
@@ -35,14 +33,17 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     """‖μa − μb‖² + tr(Σa + Σb − 2 (Σa Σb)^½) between Gaussians fitted to two feature sets (N, D)."""
     mu_a, cov_a = gaussian(a)
     mu_b, cov_b = gaussian(b)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)  # singular covariances: handled below
-        root = scipy.linalg.sqrtm(cov_a @ cov_b)
-        if not np.isfinite(root).all():  # near-singular product: regularise as the reference implementation does
-            eps = np.eye(len(cov_a)) * 1e-6
-            root = scipy.linalg.sqrtm((cov_a + eps) @ (cov_b + eps))
-    root = np.real(root)
-    return float(((mu_a - mu_b) ** 2).sum() + np.trace(cov_a) + np.trace(cov_b) - 2 * np.trace(root))
+    return float(((mu_a - mu_b) ** 2).sum() + np.trace(cov_a) + np.trace(cov_b) - 2 * _trace_sqrt_product(cov_a, cov_b))
+
+
+def _trace_sqrt_product(cov_a: np.ndarray, cov_b: np.ndarray) -> float:
+    """tr((Σa Σb)^½) of two covariances: Σa Σb has the eigenvalues of the symmetric Σa^½ Σb Σa^½, so two symmetric
+    eigendecompositions do what a general matrix square root did (scipy's sqrtm: 16 s at 2,048-D on 2 cores), and
+    singular covariances need no regularising (their eigenvalues are clipped at 0)."""
+    w, v = np.linalg.eigh(cov_a)
+    root_a = (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+    product = root_a @ cov_b @ root_a
+    return float(np.sqrt(np.clip(np.linalg.eigvalsh((product + product.T) / 2), 0.0, None)).sum())
 
 
 def list_clips(folder: str | Path) -> list[Path]:

@@ -165,15 +165,21 @@ def test_the_generation_stage_runs_wan22_when_the_batch_says_so(context, store, 
     assert len(generate.generators) == 1  # one model per actor, loaded once
 
 
-@pytest.fixture
-def filmed_bow(store, go2, tmp_path) -> dict[str, str]:
-    """The artifact keys of a filmed "bow" clip: what the VLM judges read."""
+@pytest.fixture(scope="module")
+def bow_clip(go2, tmp_path_factory):
+    """A "bow" filmed once for the tests of this module (17 s of rendering)."""
     from pipeline.generation.backend import film
     from pipeline.generation.choreography import Choreographer
     from pipeline.prompts.proposal import parse_prompt
 
     motion = Choreographer(go2)(parse_prompt("bow"), seed=0).motion
-    made = film(go2, motion, go2.canonical_camera, tmp_path / "clip")
+    return film(go2, motion, go2.canonical_camera, tmp_path_factory.mktemp("bow"))
+
+
+@pytest.fixture
+def filmed_bow(store, bow_clip) -> dict[str, str]:
+    """The artifact keys of the filmed "bow" clip in this test's store: what the VLM judges read."""
+    made = bow_clip
     return {
         "video": store.put_file("m00000001/generating/1/video.mp4", str(made.video)),
         "video_meta": store.put_file("m00000001/generating/1/video.json", str(made.meta_path)),

@@ -61,7 +61,8 @@ def test_frames_without_confident_landmarks_have_unknown_error(go2, clip):
     _, pixels = clip
     confidence = np.ones(pixels.shape[:2])
     confidence[5:8] = 0.0
-    result = KinematicFitter(go2).fit(pixels, confidence, go2.canonical_camera, fps=24.0)
+    short = FitSettings(iterations=30, contact_iterations=15)  # what is unseen does not wait for convergence
+    result = KinematicFitter(go2, short).fit(pixels, confidence, go2.canonical_camera, fps=24.0)
     assert np.isinf(result.reprojection_px[5:8]).all() and np.isfinite(result.reprojection_px[:5]).all()
     assert result.stats["unseen_frames"] == 3 and np.isinf(result.max_px)
 

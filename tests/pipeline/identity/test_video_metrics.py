@@ -18,6 +18,9 @@ def test_the_frechet_distance_matches_the_closed_form_for_gaussians():
     # Diagonal Gaussians: |Δμ|² + Σ (σa − σb)² = 3·0.25 + 3·(1 − 2)²
     assert frechet_distance(a, b) == pytest.approx(3 * 0.25 + 3 * 1.0, rel=0.03)
     assert frechet_distance(a, a) == pytest.approx(0.0, abs=1e-6)
+    few = rng.normal(size=(10, 64))  # fewer vectors than dimensions: singular covariances, as with few clips
+    assert frechet_distance(few, few) == pytest.approx(0.0, abs=1e-4)
+    assert frechet_distance(few, few + 1.0) == pytest.approx(64.0, rel=1e-6)  # a shift moves only the means
     with pytest.raises(ValueError, match="at least 2"):
         frechet_distance(a[:1], b)
 
@@ -51,14 +54,15 @@ def _clips(folder, colour, count=3, frames=16):
 
 def test_fid_and_fvd_are_near_zero_for_the_same_clips_and_grow_for_different_ones(tmp_path):
     torch.manual_seed(0)
-    small = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(3 * 32 * 32, 8))  # any extractor can be passed in
+    # Any extractor can be passed in: small ones here (the real networks' shapes are the test above's).
+    small = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(3 * 32 * 32, 8))
+    small_3d = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(3 * 4 * 32 * 32, 8))
     ref = _clips(tmp_path / "ref", (40, 60, 80))
     same = _clips(tmp_path / "same", (40, 60, 80))
     other = _clips(tmp_path / "other", (200, 200, 200))
     with torch.no_grad():
-        r3d = R3D18Features().eval()
-        close = evaluate_videos(same, ref, inception=small, r3d=r3d, clip_frames=4)
-        far = evaluate_videos(other, ref, inception=small, r3d=r3d, clip_frames=4)
+        close = evaluate_videos(same, ref, inception=small, r3d=small_3d, clip_frames=4)
+        far = evaluate_videos(other, ref, inception=small, r3d=small_3d, clip_frames=4)
     assert close.fid == pytest.approx(0.0, abs=1e-3) and close.fvd == pytest.approx(0.0, abs=1e-3)
     assert far.fid > 0.1 and far.fvd > 0.1
     assert (close.generated, close.reference) == (3, 3)
