@@ -34,6 +34,8 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   echo "setup: installing the project ($target)"
   installer_pin=$(grep -oE '^installer = "[^"]+"' pyproject.toml | cut -d'"' -f2)
   .venv/bin/pip install -q --disable-pip-version-check "$installer_pin"
-  .venv/bin/uv pip install -q --python .venv/bin/python -e "$target"
+  # Bytecode at install time, as pip does: these machines set PYTHONDONTWRITEBYTECODE, so without it every
+  # process (each Ray worker) compiles its imports afresh, which made the Ray tests twice as slow.
+  .venv/bin/uv pip install -q --compile-bytecode --python .venv/bin/python -e "$target"
   echo "$want" > "$stamp"
 fi
