@@ -16,6 +16,7 @@ from pipeline.generation.choreography.signals import FL, FPS, FR, FRONT, RL, RR,
 from pipeline.prompts.proposal import BehaviourCall
 
 GRAVITY = 9.81  # m/s²: jumps fly as bodies do
+LIE_DOWN_DEPTH = 0.15  # m below standing: the calves near their fold limit
 
 
 def _side(call: BehaviourCall) -> tuple[int, int, float]:
@@ -49,8 +50,10 @@ def _sit(s, u, a, c):
 
 @primitive("lie_down")
 def _lie_down(s, u, a, c):
+    # One depth whatever the amplitude (which only moves the body back): lying down is low on folded legs,
+    # and an energetic crouch must stay clearly above it, or no trajectory can tell the two apart.
     e = envelope(u, 0.3)
-    s.dz[:] = -0.13 * a * e
+    s.dz[:] = -LIE_DOWN_DEPTH * e
     s.shift[:, 0] = -0.02 * a * e
 
 
@@ -311,7 +314,7 @@ def _pounce(s, u, a, c):
 
 @primitive("crouch")
 def _crouch(s, u, a, c):
-    s.dz[:] = -0.10 * a * envelope(u, 0.3)
+    s.dz[:] = -0.07 * a * envelope(u, 0.3)
 
 
 @primitive("rear_up")
