@@ -8,7 +8,8 @@ import torch
 
 from pipeline import rotations as rot
 from pipeline.robot.kinematics import ForwardKinematics, mujoco_body_poses
-from tests.conftest import random_states
+from pipeline.robot.model import load_robot
+from tests.conftest import MENAGERIE_GO2, random_states
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -30,6 +31,30 @@ def test_body_poses_match_mujoco_on_1000_random_configurations(which, dtype, dev
     tol = 1e-5 if dtype == torch.float64 else 2e-5  # float32 rounding of ~1 m coordinates
     assert np.abs(pos - ref_pos).max() < tol
     assert _quat_distance(quat, ref_quat).max() < 1e-4
+
+
+def test_bodies_with_two_joints_none_or_a_hinge_off_their_origin_match_mujoco(tmp_path):
+    """The batched tree is general: the FL knee moved into the thigh's body (two hinges there, none in the calf),
+    and the FR hip turning about a point off its body's origin."""
+    xml = (MENAGERIE_GO2.parent / "go2.xml").read_text()
+    xml = xml.replace('meshdir="assets"', f'meshdir="{MENAGERIE_GO2.parent / "assets"}"')
+    knee = '<joint name="FL_calf_joint" class="knee"/>'
+    thigh = '<joint name="FL_thigh_joint" class="front_hip"/>'
+    assert knee in xml and thigh in xml
+    xml = xml.replace(knee, "").replace(thigh, thigh + '<joint name="FL_calf_joint" class="knee" pos="0 0 -0.1"/>')
+    xml = xml.replace('name="FR_thigh_joint" class="front_hip"', 'name="FR_thigh_joint" class="front_hip" pos="0.01 0 -0.05"')
+    path = tmp_path / "go2.xml"
+    path.write_text(xml)
+    robot = load_robot("go2", model_path=path)
+    states = random_states(robot, 200, seed=5)
+    ref_pos, ref_quat = mujoco_body_poses(robot, states)
+    poses = ForwardKinematics(robot, dtype=torch.float64)(torch.as_tensor(states))
+    assert np.abs(poses.pos.numpy() - ref_pos).max() < 1e-9
+    assert _quat_distance(poses.quat.numpy(), ref_quat).max() < 1e-9
+    bent = states.copy()
+    bent[:, 7 + robot.description.joints.index("FL_calf_joint")] += 0.5
+    moved = mujoco_body_poses(robot, bent)[0] - ref_pos
+    assert np.linalg.norm(moved[:, robot.body_names.index("FL_thigh")], axis=-1).min() > 0.01  # turns off its origin
 
 
 def test_builtin_and_menagerie_bodies_agree_within_1mm(go2, menagerie_go2):
