@@ -19,7 +19,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "quick": {
         "stages": {
             "generating": {"resolution_scale": 0.5},
-            "extracting": {"fit": {"iterations": 120, "contact_iterations": 60}},
+            "extracting": {"fit": {"iterations": 12, "contact_iterations": 8}},
             "tracking": {"env": {"envs_per_motion": 4}, "train": {"max_iterations": 2, "eval_interval": 2}},
         }
     },

@@ -2,9 +2,10 @@
 
 1. Root pose per frame from the landmarks that are rigid on the anchor body (PnP), frame 0 anchored
    to the canonical standing pose; orientations made continuous (no quaternion sign flips).
-2. All frames at once in torch (CPU or GPU): confidence-weighted robust reprojection error through
-   the robot's forward kinematics and the pinhole camera, plus temporal smoothness, joint limits and
-   the floor; then feet found in stance (low and still) are held on the floor without sliding.
+2. All frames at once in torch (CPU or GPU), as least squares solved by Levenberg–Marquardt over the whole
+   clip (``banded_lm``): confidence-weighted robust reprojection error through the robot's forward
+   kinematics and the pinhole camera, plus temporal smoothness, joint limits and the floor; then feet
+   found in stance (low and still) are held on the floor without sliding.
    Between the two passes, left/right landmark pairs the detector swapped (a side view shows both
    legs of a pair on top of each other) are swapped back where the first pass explains them far better.
 
@@ -21,6 +22,7 @@ import torch
 from pydantic import ConfigDict
 
 from pipeline import rotations as rot
+from pipeline.extraction.banded_lm import Problem, minimise
 from pipeline.motion import Motion
 from pipeline.motion.resample import resample
 from pipeline.robot.camera import Camera
@@ -32,9 +34,11 @@ from pipeline.robot.model import Robot
 class FitSettings:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    iterations: int = 300
-    contact_iterations: int = 150
-    learning_rate: float = 0.02
+    # Levenberg–Marquardt steps at most, before and after feet are found planted; a fit stops sooner when a
+    # step lowers the objective by less than ``tolerance`` of it (≈ 10 + 10 steps on a choreographed clip).
+    iterations: int = 40
+    contact_iterations: int = 30
+    tolerance: float = 1e-4
     huber_px: float = 4.0  # robust reprojection: quadratic below, linear above
     # On root and joint accelerations (per frame², rad or m). 5e1, not more: mocap-speed motion was
     # over-smoothed at 2e3 (MPJPE 4.6–9.5° → 3.1–5.7° on the in-view mocap renders, bench/README.md).
@@ -148,69 +152,29 @@ class KinematicFitter:
         keypoints = np.asarray(keypoints, dtype=np.float64)
         confidence = np.where(np.asarray(confidence) >= s.min_confidence, np.asarray(confidence), 0.0)
         frames = len(keypoints)
-        roots = self._initial_roots(keypoints, confidence, camera)
-        stand = torch.as_tensor(self.robot.default_state(), device=dev)
-        root_pos = torch.tensor(roots[1:, :3], device=dev, requires_grad=True)
-        root_quat = torch.tensor(roots[1:, 3:7], device=dev, requires_grad=True)
-        joints = torch.tensor(np.tile(self.robot.default_state()[7:], (frames - 1, 1)), device=dev, requires_grad=True)
+        states = torch.as_tensor(self.robot.default_state(), device=dev).repeat(frames, 1)
+        states[1:, :7] = torch.as_tensor(self._initial_roots(keypoints, confidence, camera)[1:], device=dev)
         target = torch.tensor(keypoints, device=dev)  # copies: mirrored detections get swapped back in place
         weight = torch.tensor(confidence, device=dev)
-        lo = torch.as_tensor(self.robot.joint_limits[:, 0], device=dev)
-        hi = torch.as_tensor(self.robot.joint_limits[:, 1], device=dev)
-
-        def states() -> torch.Tensor:
-            rest = torch.cat([root_pos, rot.normalize(root_quat), joints], dim=-1)
-            return torch.cat([stand[None], rest], dim=0)  # frame 0 is the canonical standing pose
-
-        fk = self.fk
-
-        def reprojection(poses) -> torch.Tensor:
-            pixels, _ = camera.project(fk.points(poses, fk.landmark_body, fk.landmark_offset))
-            return (pixels - target).norm(dim=-1)  # (T, K)
-
-        def loss_terms(st: torch.Tensor, planted: torch.Tensor | None) -> torch.Tensor:
-            poses = fk(st)  # one FK pass serves landmarks and feet
-            err = reprojection(poses)
-            huber = torch.where(err < s.huber_px, 0.5 * err**2, s.huber_px * (err - 0.5 * s.huber_px))
-            data = (weight * huber).sum() / weight.sum().clamp_min(1e-9)
-            q = st[:, 7:]
-            accel = lambda x: x[2:] - 2 * x[1:-1] + x[:-2]  # noqa: E731
-            smooth = (
-                (accel(st[:, :3]) ** 2).sum(-1).mean()
-                + (accel(q) ** 2).sum(-1).mean()
-                + (accel(st[:, 3:7]) ** 2).sum(-1).mean()
-            )
-            limits = (torch.relu(lo - q) ** 2 + torch.relu(q - hi) ** 2).sum(-1).mean()
-            feet = fk.points(poses, fk.foot_body, fk.foot_offset)
-            floor = (torch.relu(self.contact_z - feet[..., 2]) ** 2).sum(-1).mean()
-            total = data + s.smooth_weight * smooth + s.limit_weight * limits + s.floor_weight * floor
-            if planted is not None:
-                height = ((feet[..., 2] - self.contact_z) ** 2 * planted).sum() / planted.sum().clamp_min(1)
-                both = planted[1:] * planted[:-1]
-                slide = (((feet[1:, :, :2] - feet[:-1, :, :2]) ** 2).sum(-1) * both).sum() / both.sum().clamp_min(1)
-                total = total + s.contact_weight * (height + 10 * slide)
-            return total
-
-        params = [root_pos, root_quat, joints]
-        self._optimize(params, lambda: loss_terms(states(), None), s.iterations)
+        none_planted = torch.zeros(frames, 4, dtype=torch.float64, device=dev)
+        states = minimise(self._problem(camera, target, weight, none_planted), states, s.iterations, s.tolerance)
         with torch.no_grad():
-            st = states()
-            pixels, _ = camera.project(fk.landmarks(st))
+            pixels, _ = camera.project(self.fk.landmarks(states))
             swapped = self._unswap_mirrored(pixels, target, weight)
             confidence = weight.cpu().numpy()
-            feet = self.fk.feet(st).cpu().numpy()
+            feet = self.fk.feet(states).cpu().numpy()
         speed = np.linalg.norm(np.gradient(feet[..., :2], axis=0), axis=-1) * fps
         planted_np = (feet[..., 2] - self.contact_z < s.contact_height) & (speed < s.contact_speed)
         planted = torch.as_tensor(planted_np, dtype=torch.float64, device=dev)
-        self._optimize(params, lambda: loss_terms(states(), planted), s.contact_iterations)
+        states = minimise(self._problem(camera, target, weight, planted), states, s.contact_iterations, s.tolerance)
         with torch.no_grad():
-            st = states()
-            err = reprojection(fk(st))
+            pixels, _ = camera.project(self.fk.landmarks(states))
+            err = (pixels - target).norm(dim=-1)
             per_frame = ((err * weight).sum(-1) / weight.sum(-1).clamp_min(1e-9)).cpu().numpy()
         # A frame with fewer than 4 confident landmarks was not really seen: its error is unknown, not 0.
         unseen = (confidence > 0).sum(-1) < 4
         per_frame[unseen] = np.inf
-        frame_states = st.detach().cpu().numpy()
+        frame_states = states.cpu().numpy()
         frame_states[:, 3:7] /= np.linalg.norm(frame_states[:, 3:7], axis=1, keepdims=True)
         frame_states[:, 7:] = np.clip(frame_states[:, 7:], self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1])
         video_motion = Motion(frame_states, fps, name="fit")
@@ -230,6 +194,62 @@ class KinematicFitter:
             },
         )
 
+    def _problem(self, camera: Camera, target: torch.Tensor, weight: torch.Tensor, planted: torch.Tensor) -> Problem:
+        """The objective as least squares: confidence-weighted robust reprojection (Huber), joint limits, the
+        floor, feet found planted held at the stance height without sliding, and smooth accelerations of the
+        root and joints. Each weight is a share of a mean, so that a term means the same at any clip length."""
+        s = self.settings
+        frames = len(target)
+        lo = torch.as_tensor(self.robot.joint_limits[:, 0], device=target.device)
+        hi = torch.as_tensor(self.robot.joint_limits[:, 1], device=target.device)
+        data_share = weight / weight.sum().clamp_min(1e-9)
+        limit, floor = (2 * s.limit_weight / frames) ** 0.5, (2 * s.floor_weight / frames) ** 0.5
+        height = (2 * s.contact_weight / planted.sum().clamp_min(1)) ** 0.5
+        both = planted[1:] * planted[:-1]
+        slide = (20 * s.contact_weight / both.sum().clamp_min(1)) ** 0.5 * both.repeat_interleave(2, dim=-1)
+
+        def terms(states: torch.Tensor):
+            poses = self.fk(states)  # one FK pass serves landmarks and feet
+            pixels, _ = camera.project(self.fk.points(poses, self.fk.landmark_body, self.fk.landmark_offset))
+            q = states[..., 7:]
+            feet = self.fk.points(poses, self.fk.foot_body, self.fk.foot_offset)
+            other = torch.cat(
+                [
+                    limit * (torch.relu(lo - q) - torch.relu(q - hi)),
+                    floor * torch.relu(self.contact_z - feet[..., 2]),
+                    height * (feet[..., 2] - self.contact_z) * planted,
+                ],
+                dim=-1,
+            )
+            return pixels - target, other, feet[..., :2].flatten(-2)
+
+        def robust(diff: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            err = diff.norm(dim=-1)
+            loss = torch.where(err < s.huber_px, 0.5 * err**2, s.huber_px * (err - 0.5 * s.huber_px))
+            reweight = torch.where(err < s.huber_px, 1.0, s.huber_px / err.clamp_min(1e-12))  # IRLS
+            return loss, reweight
+
+        def frame(states: torch.Tensor):
+            diff, other, feet = terms(states)
+            return torch.cat([diff.flatten(-2), other], dim=-1), feet
+
+        def reweight(residuals: torch.Tensor) -> torch.Tensor:
+            diff = residuals[:, : 2 * target.shape[1]].unflatten(-1, (-1, 2))
+            data = (robust(diff)[1] * data_share).sqrt().repeat_interleave(2, dim=-1)
+            return torch.cat([data, torch.ones_like(residuals[:, data.shape[1] :])], dim=-1)
+
+        def cost(states: torch.Tensor) -> torch.Tensor:
+            diff, other, feet = terms(states)
+            accel = states[2:] - 2 * states[1:-1] + states[:-2]
+            return (
+                (robust(diff)[0] * data_share).sum()
+                + 0.5 * (other**2).sum()
+                + 0.5 * ((slide * (feet[1:] - feet[:-1])) ** 2).sum()
+                + s.smooth_weight * (accel**2).sum() / max(frames - 2, 1)
+            )
+
+        return Problem(frame, reweight, slide, 2 * s.smooth_weight / max(frames - 2, 1), cost)
+
     def _unswap_mirrored(self, pixels: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> int:
         """Swap back, in place, the (frame, left/right pair) detections that the fitted ``pixels``
         explain far better swapped; a landmark's confidence goes with it. Returns how many."""
@@ -245,16 +265,6 @@ class KinematicFitter:
         target[:, a], target[:, b] = torch.where(swap[..., None], kb, ka), torch.where(swap[..., None], ka, kb)
         weight[:, a], weight[:, b] = torch.where(swap, wb, wa), torch.where(swap, wa, wb)
         return int(swap.sum())
-
-    def _optimize(self, params: list[torch.Tensor], closure_loss, iterations: int) -> None:
-        optimizer = torch.optim.Adam(params, lr=self.settings.learning_rate)
-        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations, eta_min=1e-4)
-        for _ in range(iterations):
-            optimizer.zero_grad()
-            loss = closure_loss()
-            loss.backward()
-            optimizer.step()
-            schedule.step()
 
 
 def mirror_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:

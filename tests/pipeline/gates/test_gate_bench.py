@@ -44,7 +44,7 @@ def judged(go2):
     stages = BenchStages(
         generating=GenerationSettings(resolution_scale=0.5),
         screening=ScreeningSettings(),
-        extracting=ExtractionSettings(fit=FitSettings(iterations=120, contact_iterations=60)),
+        extracting=ExtractionSettings(fit=FitSettings(iterations=12, contact_iterations=8)),  # the quick preset's
         geometric_gate=Plausibility(),
         alignment_gate=AlignmentSettings(),
         gates=GateThresholds(),

@@ -42,7 +42,8 @@ def test_bodies_with_two_joints_none_or_a_hinge_off_their_origin_match_mujoco(tm
     thigh = '<joint name="FL_thigh_joint" class="front_hip"/>'
     assert knee in xml and thigh in xml
     xml = xml.replace(knee, "").replace(thigh, thigh + '<joint name="FL_calf_joint" class="knee" pos="0 0 -0.1"/>')
-    xml = xml.replace('name="FR_thigh_joint" class="front_hip"', 'name="FR_thigh_joint" class="front_hip" pos="0.01 0 -0.05"')
+    hip = 'name="FR_thigh_joint" class="front_hip"'
+    xml = xml.replace(hip, hip + ' pos="0.01 0 -0.05"')
     path = tmp_path / "go2.xml"
     path.write_text(xml)
     robot = load_robot("go2", model_path=path)
