@@ -24,6 +24,10 @@ TRACKING = (
     "pydantic",
     "pyyaml",
 )
+# `--for extraction`: what `bench/extraction.py --clips-from` needs (the robot model, the clip's video and
+# metadata, detection and the fit), for extraction figures on a GPU host.
+EXTRACTION = ("mujoco", "pyopengl", "pydantic", "pyyaml", "imageio-ffmpeg")
+PURPOSES = {"tracking": TRACKING, "extraction": EXTRACTION}
 LEFT_OUT = {"transformers", "diffusers", "peft", "accelerate", "ftfy"}
 
 
@@ -59,8 +63,9 @@ def closure(roots, stop=frozenset()) -> set[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--for", dest="purpose", choices=["all", "tracking"], default="all")
-    roots = ["unimo"] if parser.parse_args().purpose == "all" else list(TRACKING)
+    parser.add_argument("--for", dest="purpose", choices=["all", *PURPOSES], default="all")
+    purpose = parser.parse_args().purpose
+    roots = ["unimo"] if purpose == "all" else list(PURPOSES[purpose])
     image = closure(IMAGE)
     for name in sorted(closure(roots, stop=image | LEFT_OUT) - {"unimo"}):
         print(f"{name}=={distribution(name).version}")

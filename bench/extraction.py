@@ -6,7 +6,11 @@ MPJPE < 5°, root position < 3 cm):
   canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
 
     .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
-        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell]
+        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N]
+        [--keep DIR | --clips-from DIR]
+
+``--keep`` films the clips into a folder that ``--clips-from`` extracts later, on another machine (a GPU host
+without a renderer). Seconds are detection and fit, also given apart.
 
 Both sets are rendered in the chosen look of the built-in Go2 (its meshes by default). ``swapped`` is the share of
 frames in view where a left/right leg pair came out exchanged. The variants are the robustness rows: the same clips
@@ -23,7 +27,6 @@ import os
 import platform
 import subprocess
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
@@ -33,11 +36,11 @@ import torch
 
 import pipeline  # noqa: F401
 from pipeline import rotations as rot
-from pipeline.extraction.extract import extract
+from pipeline.extraction.extract import ExtractionSettings, extract
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
-from pipeline.generation.video_io import read_video, write_mp4
+from pipeline.generation.video_io import VideoMeta, read_video, write_mp4
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
 from pipeline.motion.formats.ai4animation import read_ai4animation
@@ -132,6 +135,23 @@ def in_view(robot, motion: Motion, camera) -> np.ndarray:
     return ((pixels >= 0) & (pixels < np.array([camera.width, camera.height]))).all((1, 2))
 
 
+def film_clips(robot, args, folder: Path) -> list[dict]:
+    """The `sim` clips and the mocap clips filmed into ``folder`` (one folder each), listed in clips.json."""
+    clips = []
+    generator = SimGenerator(robot)
+    for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
+        made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, folder / f"gen{i}")
+        degrade_video(made.video, args.variant, made.meta.fps)
+        clips.append({"name": f"sim: {proposal.text[:48]}", "dir": f"gen{i}", "skip": 0})
+    for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
+        motion, lead = with_lead_in(robot, resample(read_ai4animation(path), 24.0))
+        made = film(robot, motion, robot.canonical_camera, folder / path.stem)
+        degrade_video(made.video, args.variant, made.meta.fps)
+        clips.append({"name": f"mocap: {path.stem}", "dir": path.stem, "skip": lead})
+    (folder / "clips.json").write_text(json.dumps(clips, indent=1))
+    return clips
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, required=True)
@@ -141,6 +161,11 @@ def main() -> None:
     parser.add_argument("--look", choices=APPEARANCES, default=None, help="the Go2's look (default: its description's)")
     parser.add_argument("--variant", choices=VARIANTS, default="clean")
     parser.add_argument("--json", type=Path)
+    parser.add_argument(
+        "--detect-batch", type=int, default=ExtractionSettings.detect_batch, help="frames through the model at once"
+    )
+    parser.add_argument("--keep", type=Path, help="film the clips into this folder (with clips.json) and keep them")
+    parser.add_argument("--clips-from", type=Path, help="extract the clips a --keep run filmed instead of filming")
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     gpu = torch.cuda.get_device_name() if torch.cuda.is_available() else "none"
@@ -154,11 +179,10 @@ def main() -> None:
     settings = FitSettings()
     rows = []
 
-    def measure(name: str, made, truth: Motion, skip: int) -> dict:
+    def measure(name: str, video: Path, meta: VideoMeta, truth: Motion, skip: int) -> dict:
         """Extract one clip and compare it with its truth over the frames in view after the first `skip`."""
-        t0 = time.perf_counter()
-        result = extract(robot, detector, made.video, made.meta, settings, args.device)
-        seconds = time.perf_counter() - t0
+        result = extract(robot, detector, video, meta, settings, args.device, args.detect_batch)
+        seconds = result.seconds["detect"] + result.seconds["fit"]
         seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
         px = result.fit.reprojection_px[seen]
         keep = seen & (np.arange(len(seen)) >= skip)
@@ -167,26 +191,27 @@ def main() -> None:
             "frames": len(seen),
             "in_view": int(seen.sum()),
             "seconds": seconds,
+            "detect_s": result.seconds["detect"],
+            "fit_s": result.seconds["fit"],
             "mean_px": float(px.mean()),
             "max_px": float(px.max()),
             **errors(result.fit.frame_states[keep], truth.states[keep]),
             "swapped": swapped_share(result.fit.frame_states[keep], truth.states[keep]),
         }
 
-    with tempfile.TemporaryDirectory() as tmp, dressed(robot, args.variant):
-        generator = SimGenerator(robot)
-        for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
-            out = Path(tmp) / f"gen{i}"
-            made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, out)
-            degrade_video(made.video, args.variant, made.meta.fps)
-            (truth,) = read_motions(made.truth)
-            rows.append(measure(f"sim: {proposal.text[:48]}", made, truth, 0))
-        for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
-            clip = resample(read_ai4animation(path), 24.0)
-            motion, lead = with_lead_in(robot, clip)
-            made = film(robot, motion, robot.canonical_camera, Path(tmp) / path.stem)
-            degrade_video(made.video, args.variant, made.meta.fps)
-            rows.append(measure(f"mocap: {path.stem}", made, motion, lead))
+    if args.clips_from is None:
+        with contextlib.ExitStack() as stack:
+            folder = args.keep or Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            folder.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(dressed(robot, args.variant))
+            clips = film_clips(robot, args, folder)
+    else:
+        folder = args.clips_from
+        clips = json.loads((folder / "clips.json").read_text())
+    for clip in clips:
+        made = folder / clip["dir"]
+        (truth,) = read_motions(made / "truth.npz")
+        rows.append(measure(clip["name"], made / "video.mp4", VideoMeta.read(made / "video.json"), truth, clip["skip"]))
     keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
     print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:
@@ -195,7 +220,12 @@ def main() -> None:
     # Over all frames extracted: a per-clip ratio would scale a 25-frame clip's fixed cost (model, PnP) up 10×.
     per240 = 240 * sum(r["seconds"] for r in rows) / sum(r["frames"] for r in rows)
     print(f"{'overall (mean of clips)':52s} {'':12s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
-    print(f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f}")
+    frames = sum(r["frames"] for r in rows)
+    detect, fit = (240 * sum(r[k] for r in rows) / frames for k in ("detect_s", "fit_s"))
+    print(
+        f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f} "
+        f"(detect {detect:.1f}, fit {fit:.1f}; detect batch {args.detect_batch})"
+    )
     if args.json:
         args.json.write_text(
             json.dumps(

@@ -6,6 +6,7 @@
 # (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
 #   bash bench/pack_device_site.sh            # everything unimo needs (six parts)
 #   bash bench/pack_device_site.sh tracking   # only what bench/tracking.py needs (`gpu_figures.sh gate`)
+#   bash bench/pack_device_site.sh extraction # only what `bench/extraction.py --clips-from` needs
 set -euo pipefail
 purpose=${1:-all}
 cd "$(git rev-parse --show-toplevel)"

@@ -131,7 +131,7 @@ class Extract:
             try:
                 video, meta_path = io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META)
                 meta = VideoMeta.read(meta_path)
-                result = extract(io_.robot, self._detector(ctx, device), video, meta, s.fit, device)
+                result = extract(io_.robot, self._detector(ctx, device), video, meta, s.fit, device, s.detect_batch)
             except (ArtifactError, VideoError) as exc:
                 return StageResult(passed=False, reason=str(exc))
             motion_path = io_.out("motion.npz")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,9 +28,14 @@ class ExtractionSettings:
     model: str = "default"
     device: str = "auto"
     fit: FitSettings = field(default_factory=FitSettings)
+    # Frames through the keypoint model at once, each batch cropped where the robot was before it. 1: every
+    # crop follows the frame just before; 16 loses fast-moving robots (bench/README.md, "Extraction speed").
+    detect_batch: int = 1
 
     def __post_init__(self) -> None:
         check_device(self.device)
+        if self.detect_batch < 1:
+            raise ValueError("detect_batch must be at least 1")
 
 
 @dataclass
@@ -37,6 +43,7 @@ class Extraction:
     fit: FitResult
     keypoints: np.ndarray  # (T, K, 2) detected pixels
     meta: VideoMeta
+    seconds: dict[str, float] = field(default_factory=dict)  # wall time of each step: read, detect, fit
 
 
 def extract(
@@ -46,14 +53,19 @@ def extract(
     meta: VideoMeta,
     settings: FitSettings | None = None,
     device: str = "cpu",
+    detect_batch: int = ExtractionSettings.detect_batch,
 ) -> Extraction:
+    started = time.perf_counter()
     frames = read_clip(video, meta)
+    read_at = time.perf_counter()
     fps = meta.fps
     if detector.landmarks != list(robot.description.landmark_names):
         raise ValueError("the keypoint model was trained for another landmark set")
     camera = meta.camera_model()
     fk = ForwardKinematics(robot, dtype=torch.float64)
     first = camera.project_np(fk.landmarks(torch.as_tensor(robot.default_state())).numpy())  # frame 0: standing
-    keypoints, confidence = detector.track(frames, first)
+    keypoints, confidence = detector.track(frames, first, batch=detect_batch)
+    detected_at = time.perf_counter()
     fit = KinematicFitter(robot, settings, device).fit(keypoints, confidence, camera, fps)
-    return Extraction(fit, np.asarray(keypoints), meta)
+    seconds = {"read": read_at - started, "detect": detected_at - read_at, "fit": time.perf_counter() - detected_at}
+    return Extraction(fit, np.asarray(keypoints), meta, seconds)

@@ -248,20 +248,30 @@ class KeypointDetector:
         return decode(self.model(images))
 
     def track(
-        self, frames: np.ndarray, first: np.ndarray, padding: float = 1.3, min_confidence: float = 0.2
+        self,
+        frames: np.ndarray,
+        first: np.ndarray,
+        padding: float = 1.3,
+        min_confidence: float = 0.2,
+        batch: int = 1,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
-        expected landmark pixels of frame 0 (the canonical standing pose projected by the camera)."""
+        expected landmark pixels of frame 0 (the canonical standing pose projected by the camera).
+
+        Frames go through the model ``batch`` at a time, each cropped around the landmarks last found before
+        its batch: with 1, every crop follows the frame just before it; more fills a GPU (one forward for
+        many crops) at the price of crops that lag the robot by up to ``batch`` frames."""
         keypoints = np.zeros((len(frames), len(self.landmarks), 2))
         confidence = np.zeros((len(frames), len(self.landmarks)))
         previous = np.asarray(first, dtype=np.float64)
-        for t, frame in enumerate(frames):
+        for start in range(0, len(frames), batch):
             box = crop_box(previous, padding)
-            crop = crop_image(frame, box, self.config.crop)
-            pixels, conf = self.detect_crops(crop[None])
-            keypoints[t] = pixels[0] * box[2] / self.config.crop + box[:2]
-            confidence[t] = conf[0]
-            good = confidence[t] >= min_confidence
-            if good.sum() >= 4:
-                previous = keypoints[t][good]
+            crops = np.stack([crop_image(frame, box, self.config.crop) for frame in frames[start : start + batch]])
+            pixels, conf = self.detect_crops(crops)
+            found = pixels * box[2] / self.config.crop + box[:2]
+            keypoints[start : start + len(crops)], confidence[start : start + len(crops)] = found, conf
+            for t in range(len(crops)):
+                good = conf[t] >= min_confidence
+                if good.sum() >= 4:
+                    previous = found[t][good]
         return keypoints, confidence

@@ -114,7 +114,9 @@ def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp
     assert kp.shape == (5, 20, 2) and conf.shape == (5, 20) and np.isfinite(kp).all()
 
 
-def test_the_built_in_model_finds_the_landmarks_of_a_render(go2):
+@pytest.mark.parametrize("batch", [1, 4])
+def test_the_built_in_model_finds_the_landmarks_of_a_render(go2, batch):
+    """One crop at a time, each following the frame before, or a few at once (crops lagging a batch)."""
     from pipeline.extraction.weights import DEFAULT_CHECKPOINT
     from pipeline.generation.choreography import Choreographer
     from pipeline.generation.render import SceneRenderer
@@ -129,7 +131,7 @@ def test_the_built_in_model_finds_the_landmarks_of_a_render(go2):
     truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
     with SceneRenderer(go2) as renderer:
         frames = np.stack([renderer.render(s) for s in states])
-    found, confidence = detector.track(frames, truth[0])
+    found, confidence = detector.track(frames, truth[0], batch=batch)
     error = np.linalg.norm(found - truth, axis=-1)
     confident = confidence > 0.5
     assert confident.mean() > 0.8
