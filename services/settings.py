@@ -38,8 +38,8 @@ class Settings(BaseSettings):
 
     # Ray resources of each stage's tries, e.g. {"tracking": {"num_gpus": 1, "max_concurrency": 8}}.
     stage_resources: dict[str, StageResources] = Field(default_factory=dict)
-    # The alignment gate in the pipeline (UNIMO_ALIGNMENT_GATE=1). Off by default: the built-in recogniser
-    # still rejects one good extracted clip in seven, mostly "lie down" read as crouch (bench/README.md).
+    # The alignment gate in the pipeline (UNIMO_ALIGNMENT_GATE=1). Off by default until the README's first
+    # command is checked with it on (its false rejects on the gate benchmark: 2.9 %, bench/README.md).
     alignment_gate: bool = False
 
     # Dispatcher.
