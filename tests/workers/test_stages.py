@@ -222,14 +222,15 @@ def test_the_alignment_gate_passes_what_was_asked_and_says_what_it_saw_otherwise
     from pipeline.generation.choreography import Choreographer
     from pipeline.prompts.proposal import parse_prompt
 
-    motion = Choreographer(go2)(parse_prompt("sit down, then wave your left paw twice"), seed=4).motion
+    asked_for = "sit down, then wave your left paw three times"
+    motion = Choreographer(go2)(parse_prompt(asked_for), seed=4).motion
     inputs = {"motion": _put_motion(store, go2, motion)}
-    asked = stages.align(context("alignment_gate", inputs=inputs, prompt="sit down, then wave your left paw twice"))
+    asked = stages.align(context("alignment_gate", inputs=inputs, prompt=asked_for))
     assert asked.passed and asked.metrics["alignment_score"] == 1.0
-    assert asked.metrics["recognised"] == "sit, then wave_paw (left, ×2)"
+    assert asked.metrics["recognised"] == "sit, then wave_paw (left, ×3)"
     assert asked.metrics["recognised_description"].startswith("The robot lowers its hindquarters")
     other_paw = stages.align(
-        context("alignment_gate", inputs=inputs, prompt="sit down, then wave your right paw twice")
+        context("alignment_gate", inputs=inputs, prompt="sit down, then wave your right paw three times")
     )
     assert not other_paw.passed and "asked right, saw left" in other_paw.reason
     unknown = context("alignment_gate", inputs=inputs, recogniser="mine")
