@@ -3,9 +3,9 @@ touch one frame, two neighbouring frames or three (per-frame terms, frame differ
 
 The unknowns are per-frame 19-D states (root position, unit quaternion, joints), moved in an 18-D tangent
 space (the quaternion by a rotation vector in the body frame). Because no residual reaches further than two
-frames, the normal equations are block-banded (18 × 18 blocks, two off-diagonals) and one banded Cholesky
-solves them: a step costs one batched Jacobian of the per-frame terms and milliseconds of algebra, and a fit
-converges in tens of steps where first-order descent took hundreds.
+frames, the normal equations are block-banded (18 × 18 blocks, two off-diagonals), and a block Cholesky over
+pairs of frames solves them: a step costs one batched Jacobian of the per-frame terms and a pass down the clip
+and back, and a fit converges in tens of steps where first-order descent took hundreds.
 """
 
 from __future__ import annotations
