@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from pipeline.extraction.fitting import FitSettings
 from services import apikeys
 from services.models import Batch
 from tests.seed import seed_batch
@@ -147,7 +148,7 @@ def test_every_read_of_a_batch_shows_its_resolved_settings(client, auth):
         assert s["stages"]["tracking"]["train"]["max_iterations"] == 50  # what was asked
         assert s["stages"]["tracking"]["train"]["eval_interval"] == 100  # and every default beside it
         assert s["stages"]["tracking"]["env"]["envs_per_motion"] == 4096 and s["stages"]["tracking"]["device"] == "auto"
-        assert s["stages"]["extracting"]["fit"]["iterations"] == 300
+        assert s["stages"]["extracting"]["fit"]["iterations"] == FitSettings().iterations
         assert s["gates"]["semantic_min_similarity"] == 0.92  # the built-in embedder's calibrated threshold
 
 
