@@ -7,7 +7,9 @@ plate (the robot's scene rendered without the robot under the clip's camera):
 - the robot is present in every frame and wholly inside it (its silhouette never touches the edge);
 - its appearance stays that of frame 0 (colour statistics of the silhouette) and its size stays plausible;
 - the camera and the background stay fixed (no global shift, no change outside the silhouette);
-- there is motion at all (the silhouette changes).
+- there is motion at all (the silhouette changes);
+- the picture never stalls and then jumps: a run of repeated frames whose end changes the picture more than the
+  motion on either side of it (a video model's frozen frames; a natural hold eases in and out).
 
 A VLM judge (``pipeline.gates.vlm_judge``) can be added after them; a clip passes when every screener does.
 """
@@ -68,6 +70,14 @@ class ScreenSettings:
     max_camera_shift_px: float = 1.0  # global translation of the background to frame 0
     max_background_change: float = 6.0  # mean absolute difference outside the silhouettes, grey levels
     min_motion_share: float = 0.04  # largest silhouette change to frame 0, share of its area
+    # A stall: frames that change the picture by less than stall_level (mean grey levels) for at least
+    # min_stall_s, then a frame that changes it by more than stall_jump_level and stall_jump_ratio × the change
+    # just before the run and just after the jump. Measured on 20 quick-preset clips with and without
+    # frozen_frames (bench/README.md): held pictures jump 1.5–4.7× the motion around them, natural holds 0.4× at most.
+    stall_level: float = 0.1
+    min_stall_s: float = 0.25
+    stall_jump_level: float = 1.0
+    stall_jump_ratio: float = 1.2
     frame_stride: int = 2  # every n-th frame is checked (and always the last)
 
 
@@ -125,6 +135,7 @@ class BuiltinScreener:
             self._appearance(picked, frames, masks),
             self._fixed_camera(picked, frames, masks),
             self._motion(masks, area0),
+            self._continuity(frames, clip.meta.fps),
         ]
         return GateDecision.combine(checks)
 
@@ -222,6 +233,36 @@ class BuiltinScreener:
         scores = {"max_motion_share": change}
         if change < self.settings.min_motion_share:
             return GateDecision(False, scores, f"no motion: the silhouette changes by at most {100 * change:.1f} %")
+        return GateDecision(True, scores)
+
+    def _continuity(self, frames: np.ndarray, fps: float) -> GateDecision:
+        s = self.settings
+        # Every frame, not every frame_stride-th: a stall is a run of consecutive frames.
+        change = np.array([cv2.absdiff(frames[t], frames[t - 1]).mean() for t in range(1, len(frames))])
+        worst, where = 0.0, (0, 0)
+        t = 0
+        while t < len(change):
+            if change[t] >= s.stall_level:
+                t += 1
+                continue
+            start = t
+            while t < len(change) and change[t] < s.stall_level:
+                t += 1
+            if t - start < s.min_stall_s * fps or t == len(change):
+                continue
+            around = max(change[max(0, start - 3) : start].mean() if start else 0.0, np.median(change[t + 1 : t + 5]))
+            ratio = change[t] / max(float(around), 1e-3)
+            if change[t] > s.stall_jump_level and ratio > worst:
+                worst, where = float(ratio), (start, t)
+        scores = {"max_stall_jump_ratio": worst}
+        if worst > s.stall_jump_ratio:
+            start, end = where
+            return GateDecision(
+                False,
+                scores,
+                f"the picture stalls for {(end - start) / fps:.1f} s (frames {start}–{end}), then jumps "
+                f"{worst:.1f}× the motion around it: frozen frames",
+            )
         return GateDecision(True, scores)
 
 

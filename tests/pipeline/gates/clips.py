@@ -62,3 +62,10 @@ def walking_out(states: np.ndarray, start: int, metres: float = 1.2) -> np.ndarr
     ramp = np.clip(np.arange(len(states)) - start, 0, None) / max(1, len(states) - start)
     out[:, 1] += metres * ramp
     return out
+
+
+def stalled(frames: np.ndarray, start: int, hold: int) -> np.ndarray:
+    """The picture of frame ``start`` held for ``hold`` frames, then the clip goes on where the motion is."""
+    out = frames.copy()
+    out[start : start + hold] = frames[start]
+    return out

@@ -19,6 +19,7 @@ def test_generated_clips_pass_with_their_scores(good_clip, other_clip):
         decision = BuiltinScreener().screen(clip)
         assert decision.passed, decision.reason
         assert decision.scores["max_camera_shift_px"] < 0.5 and decision.scores["edge_frames"] == 0
+        assert decision.scores["max_stall_jump_ratio"] < 1.0  # both hold still, easing in and out
 
 
 @pytest.mark.parametrize(
@@ -28,8 +29,9 @@ def test_generated_clips_pass_with_their_scores(good_clip, other_clip):
         (lambda c: clips.warped(c.frames, c.background, len(c.frames) // 2), "grows"),
         (lambda c: clips.shaken(c.frames, len(c.frames) // 2), "camera or background moves"),
         (lambda c: np.repeat(c.frames[:1], len(c.frames), axis=0), "no motion"),
+        (lambda c: clips.stalled(c.frames, len(c.frames) // 2, 12), "frozen frames"),  # 0.5 s, mid-turn
     ],
-    ids=["recoloured", "warped", "camera-shaken", "frozen"],
+    ids=["recoloured", "warped", "camera-shaken", "frozen", "stalled"],
 )
 def test_broken_clips_are_rejected_with_the_reason(good_clip, corrupt, reason, tmp_path):
     clip, _, _ = good_clip
