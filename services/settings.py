@@ -38,8 +38,9 @@ class Settings(BaseSettings):
 
     # Ray resources of each stage's tries, e.g. {"tracking": {"num_gpus": 1, "max_concurrency": 8}}.
     stage_resources: dict[str, StageResources] = Field(default_factory=dict)
-    # The alignment gate in the pipeline (UNIMO_ALIGNMENT_GATE=1). Off by default until the README's first
-    # command is checked with it on (its false rejects on the gate benchmark: 2.9 %, bench/README.md).
+    # The alignment gate in the pipeline (UNIMO_ALIGNMENT_GATE=1). Off by default: with it on, the README's first
+    # command accepts nothing, since the quick tracking budget accepts only a motion the extraction flattened
+    # into standing, which this gate rejects (README, "weak points"); it goes on with the universal tracker.
     alignment_gate: bool = False
 
     # Dispatcher.

@@ -237,7 +237,8 @@ class BuiltinScreener:
 
     def _continuity(self, frames: np.ndarray, fps: float) -> GateDecision:
         s = self.settings
-        # Every frame, not every frame_stride-th: a stall is a run of consecutive frames.
+        # Every frame, not every frame_stride-th: a stall is a run of consecutive frames. change[t]: frame t → t+1,
+        # so a run change[start:t] below the level shows frames start..t as one picture, and frame t+1 jumps.
         change = np.array([cv2.absdiff(frames[t], frames[t - 1]).mean() for t in range(1, len(frames))])
         worst, where = 0.0, (0, 0)
         t = 0
@@ -250,7 +251,8 @@ class BuiltinScreener:
                 t += 1
             if t - start < s.min_stall_s * fps or t == len(change):
                 continue
-            around = max(change[max(0, start - 3) : start].mean() if start else 0.0, np.median(change[t + 1 : t + 5]))
+            before, after = change[max(0, start - 3) : start], change[t + 1 : t + 5]
+            around = max(before.mean() if len(before) else 0.0, np.median(after) if len(after) else 0.0)
             ratio = change[t] / max(float(around), 1e-3)
             if change[t] > s.stall_jump_level and ratio > worst:
                 worst, where = float(ratio), (start, t)
@@ -260,7 +262,7 @@ class BuiltinScreener:
             return GateDecision(
                 False,
                 scores,
-                f"the picture stalls for {(end - start) / fps:.1f} s (frames {start}–{end}), then jumps "
+                f"the picture stalls for {(end - start + 1) / fps:.1f} s (frames {start}–{end}), then jumps "
                 f"{worst:.1f}× the motion around it: frozen frames",
             )
         return GateDecision(True, scores)
