@@ -28,9 +28,10 @@ class ExtractionSettings:
     model: str = "default"
     device: str = "auto"
     fit: FitSettings = field(default_factory=FitSettings)
-    # Frames through the keypoint model at once, each batch cropped where the robot was before it. 1: every
-    # crop follows the frame just before; 16 loses fast-moving robots (bench/README.md, "Extraction speed").
-    detect_batch: int = 1
+    # Frames through the keypoint model at once (KeypointDetector.track). 1: every crop follows the frame just
+    # before, one forward a frame; 16: three batched passes, as accurate and faster on CPU and GPU
+    # (bench/README.md, "Batched detection").
+    detect_batch: int = 16
 
     def __post_init__(self) -> None:
         check_device(self.device)

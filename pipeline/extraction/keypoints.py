@@ -254,13 +254,35 @@ class KeypointDetector:
         padding: float = 1.3,
         min_confidence: float = 0.2,
         batch: int = 1,
+        locate_padding: float = 2.6,
+        refinements: int = 2,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
         expected landmark pixels of frame 0 (the canonical standing pose projected by the camera).
 
-        Frames go through the model ``batch`` at a time, each cropped around the landmarks last found before
-        its batch: with 1, every crop follows the frame just before it; more fills a GPU (one forward for
-        many crops) at the price of crops that lag the robot by up to ``batch`` frames."""
+        With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it. With more,
+        frames go through the model ``batch`` at a time (one forward for many crops, which a GPU needs): a first
+        pass locates the robot in crops ``locate_padding`` wide around the landmarks last found before the batch
+        (wide, because they lag the robot by up to a batch), then each of ``refinements`` passes crops every
+        frame around its own landmarks of the pass before (the first alone leaves the wide crops' error)."""
+        if batch == 1:
+            return self._follow(frames, first, padding, min_confidence, 1)
+        keypoints, confidence = self._follow(frames, first, locate_padding, min_confidence, batch)
+        for _ in range(refinements):
+            boxes = np.stack([crop_box(p, padding) for p in _confident(keypoints, confidence, min_confidence)])
+            keypoints = np.zeros_like(keypoints)
+            for start in range(0, len(frames), batch):
+                end = min(start + batch, len(frames))
+                crops = np.stack([crop_image(frames[t], boxes[t], self.config.crop) for t in range(start, end)])
+                pixels, confidence[start:end] = self.detect_crops(crops)
+                box = boxes[start:end, None]
+                keypoints[start:end] = pixels * box[..., 2:3] / self.config.crop + box[..., :2]
+        return keypoints, confidence
+
+    def _follow(
+        self, frames: np.ndarray, first: np.ndarray, padding: float, min_confidence: float, batch: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Frames ``batch`` at a time, each batch cropped around the landmarks last found before it."""
         keypoints = np.zeros((len(frames), len(self.landmarks), 2))
         confidence = np.zeros((len(frames), len(self.landmarks)))
         previous = np.asarray(first, dtype=np.float64)
@@ -275,3 +297,16 @@ class KeypointDetector:
                 if good.sum() >= 4:
                     previous = found[t][good]
         return keypoints, confidence
+
+
+def _confident(keypoints: np.ndarray, confidence: np.ndarray, min_confidence: float) -> list[np.ndarray]:
+    """Each frame's confident landmarks (at least 4), else those of the nearest frame that has them."""
+    good = confidence >= min_confidence
+    usable = np.flatnonzero(good.sum(1) >= 4)
+    if not len(usable):
+        return list(keypoints)
+    after = np.clip(np.searchsorted(usable, np.arange(len(keypoints))), 0, len(usable) - 1)
+    before = np.clip(after - 1, 0, len(usable) - 1)
+    t = np.arange(len(keypoints))
+    nearest = np.where(np.abs(usable[before] - t) < np.abs(usable[after] - t), usable[before], usable[after])
+    return [keypoints[u][good[u]] for u in nearest]

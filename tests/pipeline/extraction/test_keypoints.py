@@ -138,6 +138,31 @@ def test_the_built_in_model_finds_the_landmarks_of_a_render(go2, batch):
     assert np.median(error[confident]) < 3.0, f"median error {np.median(error[confident]):.1f} px"
 
 
+def test_batched_crops_follow_a_robot_that_crosses_a_batch_s_width_of_frame(go2):
+    """Crops of a batch lag the robot by up to the batch; the refining passes re-centre every crop on its own
+    frame, so a robot sliding 2.6 cm a frame (9 px, 108 px a batch) is found as well as one crop at a time finds
+    it. (At twice that speed a batch of 12 loses frames: bench/README.md, "Batched detection".)"""
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
+    from pipeline.generation.render import SceneRenderer
+    from pipeline.robot.kinematics import ForwardKinematics
+
+    detector = KeypointDetector(DEFAULT_CHECKPOINT)
+    states = np.tile(go2.default_state(), (24, 1))
+    states[:, 1] += np.linspace(-0.3, 0.3, len(states))  # sideways across the canonical view
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
+    with SceneRenderer(go2) as renderer:
+        frames = np.stack([renderer.render(s) for s in states])
+    errors = {}
+    for batch in (1, 12):
+        found, confidence = detector.track(frames, truth[0], batch=batch)
+        assert (confidence > 0.5).mean() > 0.95
+        errors[batch] = np.median(np.linalg.norm(found - truth, axis=-1))
+    lagging, _ = detector.track(frames, truth[0], batch=12, refinements=0)
+    assert errors[12] < 3.0 and errors[12] < 1.5 * errors[1], errors
+    assert np.median(np.linalg.norm(lagging - truth, axis=-1)) > 3 * errors[12], "the refinement is what re-centres"
+
+
 class _Payload:
     def __init__(self, marker):
         self.marker = marker
