@@ -1,7 +1,7 @@
 """Keypoint training data the project makes itself: renders with known 2D landmarks and visibility.
 
-Poses mix uniform joint-limit samples with frames of choreographed behaviours; the camera jitters
-around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
+Poses mix frames of choreographed behaviours, of fast procedural gaits and uniform joint-limit samples; the
+camera jitters around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
 What a video model may draw is randomised: the robot's look (a built-in robot is rendered with its meshes
 or its primitives), light, floor and shell colours, light direction, floor reflection, and the image's
 defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes). Each sample is a top-down
@@ -27,6 +27,7 @@ import torch
 
 from pipeline import rotations as rot
 from pipeline.generation.choreography import Choreographer
+from pipeline.generation.gaits import gait_sequence
 from pipeline.generation.render import SceneRenderer
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.camera import Camera
@@ -42,7 +43,8 @@ class SynthSettings:
     count: int = 2000
     seed: int = 0
     crop: int = CROP
-    choreographed_share: float = 0.6  # the rest: joints uniform inside their limits
+    choreographed_share: float = 0.45
+    gait_share: float = 0.25  # fast procedural gaits (pipeline/generation/gaits.py); the rest: joints uniform in limits
     padding: tuple[float, float] = (1.15, 1.5)  # crop side = box side × this
     mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
     defect_share: float = 0.5  # samples given one or more image defects
@@ -243,6 +245,7 @@ def _jittered(spec: CameraSpec, settings: SynthSettings, rng: np.random.Generato
 
 def _poses(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> np.ndarray:
     n_chor = int(settings.count * settings.choreographed_share)
+    n_gait = int(settings.count * settings.gait_share)
     states = np.tile(robot.default_state(), (settings.count, 1))
     if n_chor:
         choreographer = Choreographer(robot)
@@ -253,13 +256,20 @@ def _poses(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> n
             frames.append(motion.states[rng.choice(motion.num_frames, size=min(100, motion.num_frames))])
         pool = np.concatenate(frames)
         states[:n_chor] = pool[rng.choice(len(pool), size=n_chor)]
+    if n_gait:
+        fk = ForwardKinematics(robot, dtype=torch.float64)
+        gaits = [gait_sequence(robot, rng, fk=fk) for _ in range(-(-n_gait // 20))]
+        # 20 frames of each gait, so that many patterns, rates and headings are seen.
+        pool = np.concatenate([g[rng.choice(len(g), 20)] for g in gaits])
+        states[n_chor : n_chor + n_gait] = pool[:n_gait]
     lo, hi = robot.joint_limits.T
-    n_rand = settings.count - n_chor
-    states[n_chor:, 7:] = rng.uniform(lo, hi, size=(n_rand, 12))
+    first = n_chor + n_gait
+    n_rand = settings.count - first
+    states[first:, 7:] = rng.uniform(lo, hi, size=(n_rand, 12))
     yaw = rng.uniform(-np.pi, np.pi, size=n_rand)
     tilt = rng.normal(scale=0.15, size=(n_rand, 2))
     axis_angle = np.stack([tilt[:, 0], tilt[:, 1], yaw], 1)
-    states[n_chor:, 3:7] = rot.np_apply(rot.exp, axis_angle)
-    states[n_chor:, 2] = rng.uniform(0.15, 0.4, size=n_rand)
-    states[n_chor:, :2] = rng.normal(scale=0.1, size=(n_rand, 2))
+    states[first:, 3:7] = rot.np_apply(rot.exp, axis_angle)
+    states[first:, 2] = rng.uniform(0.15, 0.4, size=n_rand)
+    states[first:, :2] = rng.normal(scale=0.1, size=(n_rand, 2))
     return states
