@@ -34,9 +34,9 @@ console = Console()
 @keypoints_app.command("make-data")
 def make_data(
     out: Annotated[Path, typer.Option("-o", "--out", help="Dataset folder")] = Path("runs/keypoint_data"),
-    count: Annotated[int, typer.Option(help="Rendered samples")] = 2000,
-    seed: Annotated[int, typer.Option()] = 0,
-    crop: Annotated[int, typer.Option(help="Crop side in pixels (the model's input)")] = 256,
+    count: Annotated[int, typer.Option(help="Rendered samples")] = SynthSettings.count,
+    seed: Annotated[int, typer.Option()] = SynthSettings.seed,
+    crop: Annotated[int, typer.Option(help="Crop side in pixels (the model's input)")] = SynthSettings.crop,
 ) -> None:
     """Render randomised poses, views, lights and colours with their 2D landmarks and visibility."""
     robot = load_robot("go2")
@@ -57,11 +57,12 @@ def train_command(
         "runs/keypoint_data"
     ),
     out: Annotated[Path, typer.Option("-o", "--out", help="Checkpoint folder")] = Path("runs/keypoint_model"),
-    steps: Annotated[int, typer.Option()] = 3000,
-    batch: Annotated[int, typer.Option()] = 32,
-    device: Annotated[str, typer.Option(help="cpu or cuda")] = "cpu",
+    steps: Annotated[int, typer.Option()] = TrainSettings.steps,
+    batch: Annotated[int, typer.Option()] = TrainSettings.batch,
+    device: Annotated[str, typer.Option(help="cpu or cuda")] = TrainSettings.device,
     resume: Annotated[bool, typer.Option(help="Continue from latest.pt if present")] = True,
     small: Annotated[bool, typer.Option(help="Half-width backbone (the CPU recipe: use with 128-px crops)")] = False,
+    mirror: Annotated[bool, typer.Option(help="Mirror half the crops, the legs' sides swapped")] = TrainSettings.mirror,
 ) -> None:
     """Train the heatmap keypoint model; checkpoints record the landmark set, crop size and architecture."""
     dataset = KeypointDataset(data)
@@ -73,7 +74,7 @@ def train_command(
         final = train(
             dataset,
             out,
-            TrainSettings(steps=steps, batch=batch, device=device),
+            TrainSettings(steps=steps, batch=batch, device=device, mirror=mirror),
             config,
             resume,
             progress=lambda step, total, loss: progress.update(task, completed=step, note=f"loss {loss:.3f}"),

@@ -26,6 +26,7 @@ from pipeline.extraction.banded_lm import Problem, minimise
 from pipeline.motion import Motion
 from pipeline.motion.resample import resample
 from pipeline.robot.camera import Camera
+from pipeline.robot.description import mirror_pairs
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
 
@@ -265,15 +266,3 @@ class KinematicFitter:
         target[:, a], target[:, b] = torch.where(swap[..., None], kb, ka), torch.where(swap[..., None], ka, kb)
         weight[:, a], weight[:, b] = torch.where(swap, wb, wa), torch.where(swap, wa, wb)
         return int(swap.sum())
-
-
-def mirror_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
-    """Index pairs of left/right landmarks by the legs' naming (``FL_foot`` ↔ ``FR_foot``, ``RL_hip`` ↔ ``RR_hip``)."""
-    index = {n: i for i, n in enumerate(names)}
-    pairs = []
-    for name, i in index.items():
-        if len(name) > 3 and name[0] in "FR" and name[1] == "L" and name[2] == "_":
-            partner = index.get(f"{name[0]}R{name[2:]}")
-            if partner is not None:
-                pairs.append((i, partner))
-    return pairs

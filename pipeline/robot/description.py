@@ -192,6 +192,19 @@ class RobotDescription:
         return path if path.is_absolute() else Path(self.base_dir) / path
 
 
+def mirror_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Index pairs of left/right landmarks by the legs' naming (``FL_foot`` ↔ ``FR_foot``, ``RL_hip`` ↔ ``RR_hip``);
+    the other landmarks are taken to lie on the body's midline."""
+    index = {n: i for i, n in enumerate(names)}
+    pairs = []
+    for name, i in index.items():
+        if len(name) > 3 and name[0] in "FR" and name[1] == "L" and name[2] == "_":
+            partner = index.get(f"{name[0]}R{name[2:]}")
+            if partner is not None:
+                pairs.append((i, partner))
+    return pairs
+
+
 _ADAPTER = pydantic.TypeAdapter(RobotDescription)
 
 
