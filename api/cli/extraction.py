@@ -62,7 +62,6 @@ def train_command(
     device: Annotated[str, typer.Option(help="cpu or cuda")] = TrainSettings.device,
     resume: Annotated[bool, typer.Option(help="Continue from latest.pt if present")] = True,
     small: Annotated[bool, typer.Option(help="Half-width backbone (the CPU recipe: use with 128-px crops)")] = False,
-    mirror: Annotated[bool, typer.Option(help="Mirror half the crops, the legs' sides swapped")] = TrainSettings.mirror,
 ) -> None:
     """Train the heatmap keypoint model; checkpoints record the landmark set, crop size and architecture."""
     dataset = KeypointDataset(data)
@@ -74,7 +73,7 @@ def train_command(
         final = train(
             dataset,
             out,
-            TrainSettings(steps=steps, batch=batch, device=device, mirror=mirror),
+            TrainSettings(steps=steps, batch=batch, device=device),
             config,
             resume,
             progress=lambda step, total, loss: progress.update(task, completed=step, note=f"loss {loss:.3f}"),

@@ -20,7 +20,6 @@ import torch
 from torch import nn
 
 from pipeline.extraction.synthetic import crop_box, crop_image
-from pipeline.robot.description import mirror_pairs
 
 STRIDE = 4
 
@@ -127,9 +126,6 @@ class TrainSettings:
     checkpoint_every: int = 500
     device: str = "cpu"
     seed: int = 0
-    # Half the crops mirrored left-right, landmark names' sides swapped: a mirrored quadruped is one, and the model
-    # sees every pose from both sides, the left and right legs' labels as often on either side of the image.
-    mirror: bool = False
 
 
 class KeypointDataset:
@@ -154,36 +150,6 @@ def _augment(images: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     gain = 0.75 + 0.5 * torch.rand(b, 1, 1, 3, generator=generator, device=images.device)
     bias = (torch.rand(b, 1, 1, 1, generator=generator, device=images.device) - 0.5) * 40
     return ((images.float() * gain + bias).clamp(0, 255) / 255.0).permute(0, 3, 1, 2)
-
-
-def mirrored_landmarks(names: list[str]) -> list[int] | None:
-    """For each landmark, the index of its mirror image (the legs' left/right pairs swapped, the rest on the
-    body's midline); None where the names pair no legs, since such a landmark set cannot be mirrored safely."""
-    pairs = mirror_pairs(tuple(names))
-    if not pairs:
-        return None
-    order = list(range(len(names)))
-    for a, b in pairs:
-        order[a], order[b] = b, a
-    return order
-
-
-def mirror_batch(
-    images: torch.Tensor,
-    keypoints: torch.Tensor,
-    weights: torch.Tensor,
-    order: torch.Tensor,
-    generator: torch.Generator,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Half the batch mirrored: uint8 images (B, S, S, 3), keypoints (B, K, 2) in heatmap cells, weights (B, K)."""
-    flip = torch.rand(len(images), generator=generator, device=images.device) < 0.5
-    size = images.shape[2] / STRIDE
-    mirrored = keypoints[:, order].clone()
-    mirrored[..., 0] = size - 1 - mirrored[..., 0]  # cell centres at i + 0.5: i → size − 1 − i
-    images = torch.where(flip[:, None, None, None], images.flip(2), images)
-    keypoints = torch.where(flip[:, None, None], mirrored, keypoints)
-    weights = torch.where(flip[:, None], weights[:, order], weights)
-    return images, keypoints, weights
 
 
 def train(
@@ -220,16 +186,12 @@ def train(
     keypoints_all = torch.as_tensor(data.keypoints / STRIDE - 0.5, device=dev)
     weights_all = torch.as_tensor(weights, device=dev)
     generator = torch.Generator(device=dev).manual_seed(settings.seed + step)
-    order = mirrored_landmarks(data.info["landmarks"])
-    order = torch.as_tensor(order, device=dev) if settings.mirror and order is not None else None
     model.train()
     while step < settings.steps:
         idx = torch.as_tensor(rng.choice(len(data), size=min(settings.batch, len(data)), replace=False), device=dev)
-        images, points, w = images_all[idx], keypoints_all[idx], weights_all[idx]
-        if order is not None:
-            images, points, w = mirror_batch(images, points, w, order, generator)
-        images = _augment(images, generator)
-        target = target_heatmaps(points, w, size)
+        images = _augment(images_all[idx], generator)
+        w = weights_all[idx]
+        target = target_heatmaps(keypoints_all[idx], w, size)
         loss = (((model(images) - target) ** 2) * w[..., None, None]).mean() * 1000
         optimizer.zero_grad()
         loss.backward()

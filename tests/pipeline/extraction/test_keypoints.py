@@ -9,15 +9,12 @@ import pytest
 import torch
 
 from pipeline.extraction.keypoints import (
-    STRIDE,
     HeatmapNet,
     KeypointDataset,
     KeypointDetector,
     ModelConfig,
     TrainSettings,
     decode,
-    mirror_batch,
-    mirrored_landmarks,
     target_heatmaps,
     train,
 )
@@ -75,37 +72,6 @@ def test_each_defect_changes_the_frame_and_an_occluder_hides_what_it_covers(kind
         assert not unoccluded.all() and (unoccluded == ~covered).all()
     else:
         assert unoccluded.all()
-
-
-def test_mirroring_swaps_the_legs_sides_and_keeps_each_label_on_its_landmark(go2):
-    names = list(go2.description.landmark_names)
-    order = mirrored_landmarks(names)
-    assert [names[i] for i in order[:4]] == ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
-    assert all(names[order[names.index(n)]] == n for n in ("base_front", "base_back", "base_center", "head"))
-    assert mirrored_landmarks(["left_paw", "tail"]) is None, "names that say no side are never mirrored"
-
-    # A bright pixel at each landmark: after mirroring, every label still sits on its landmark's pixel.
-    rng = np.random.default_rng(0)
-    crop, k = 64, len(names)
-    pixels = rng.integers(0, crop, size=(8, k, 2))
-    images = np.zeros((8, crop, crop, 3), dtype=np.uint8)
-    for b in range(8):
-        for j, (x, y) in enumerate(pixels[b]):
-            images[b, y, x] = (j + 1) * 10  # each landmark its own grey level
-    cells = torch.as_tensor((pixels + 0.5) / STRIDE - 0.5, dtype=torch.float64)
-    weights = torch.as_tensor(rng.uniform(size=(8, k)))
-    out, points, w = mirror_batch(
-        torch.as_tensor(images), cells, weights, torch.as_tensor(order), torch.Generator().manual_seed(1)
-    )
-    flipped = [b for b in range(8) if not np.array_equal(out[b].numpy(), images[b])]
-    assert 0 < len(flipped) < 8
-    for b in range(8):
-        at = np.round((points[b].numpy() + 0.5) * STRIDE - 0.5).astype(int)
-        for j in range(k):
-            level = out[b, at[j, 1], at[j, 0], 0].item()
-            source = order[j] if b in flipped else j
-            assert level == (source + 1) * 10, (b, names[j])
-            assert w[b, j] == weights[b, source]
 
 
 def test_decode_finds_subpixel_peaks():
