@@ -29,9 +29,9 @@ class ExtractionSettings:
     device: str = "auto"
     fit: FitSettings = field(default_factory=FitSettings)
     # Frames through the keypoint model at once (KeypointDetector.track). 1: every crop follows the frame just
-    # before, one forward a frame; 16: three batched passes, as accurate and faster on CPU and GPU
-    # (bench/README.md, "Batched detection").
-    detect_batch: int = 16
+    # before, one forward a frame; more: three batched passes, which a GPU needs. 1 by default: batches of 16 lost
+    # the robot on a gate-benchmark clip that one crop a frame follows (bench/README.md, "Batched detection").
+    detect_batch: int = 1
 
     def __post_init__(self) -> None:
         check_device(self.device)

@@ -110,7 +110,8 @@ class GateBench:
             raise DefectNotApplicable(f"clip {clip.index}: {clip.defect} applies to none of its candidate prompts")
         record("screening", screen_video(robot, made.video, made.meta_path, [BuiltinScreener(s.screening.checks)]))
         try:
-            result = extract(robot, self.detector, made.video, made.meta, s.extracting.fit, "cpu")
+            ex = s.extracting
+            result = extract(robot, self.detector, made.video, made.meta, ex.fit, "cpu", ex.detect_batch)
         except (VideoError, ValueError) as exc:
             out["extraction"] = {"passed": False, "reason": str(exc)}
             return proposal, out
