@@ -252,7 +252,11 @@ class BuiltinScreener:
             if t - start < s.min_stall_s * fps or t == len(change):
                 continue
             before, after = change[max(0, start - 3) : start], change[t + 1 : t + 5]
-            around = max(before.mean() if len(before) else 0.0, np.median(after) if len(after) else 0.0)
+            if not len(after) or np.median(after) < s.stall_level:
+                # Not a jump into motion: a still pose held to the clip's end, where the encoder's last frame
+                # differs, or one changed frame inside a hold. A frozen video jumps ahead into a robot that moves.
+                continue
+            around = max(before.mean() if len(before) else 0.0, np.median(after))
             ratio = change[t] / max(float(around), 1e-3)
             if change[t] > s.stall_jump_level and ratio > worst:
                 worst, where = float(ratio), (start, t)

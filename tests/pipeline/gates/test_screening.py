@@ -40,6 +40,16 @@ def test_broken_clips_are_rejected_with_the_reason(good_clip, corrupt, reason, t
     assert not decision.passed and reason in decision.reason, decision.reason
 
 
+def test_a_pose_held_to_the_end_is_no_stall_even_when_the_last_frame_differs(good_clip):
+    """A good clip may end on a held pose; the encoder's last frame can still differ from the one before
+    (seen on a filmed "bow"). Frozen frames jump ahead into a robot that moves; this jumps into nothing."""
+    clip, _, _ = good_clip
+    held = clips.stalled(clip.frames, len(clip.frames) // 2, len(clip.frames))
+    held[-1] = np.clip(held[-1].astype(np.int16) + 3, 0, 255).astype(np.uint8)
+    decision = BuiltinScreener().screen(replace(clip, frames=held))
+    assert decision.scores["max_stall_jump_ratio"] == 0.0 and "frozen" not in decision.reason, decision.reason
+
+
 def test_a_robot_leaving_the_frame_is_cut_off(go2, good_clip, tmp_path):
     _, truth, made = good_clip
     out = clips.walking_out(truth, len(truth) // 2)
