@@ -4,6 +4,7 @@
 #   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS]]]
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
+#                             | keypoints [COUNT [STEPS [STATE [CLIPS]]]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -37,6 +38,39 @@ case "$1" in
     python3 bench/tracking.py train --motions 10 --envs-per-motion 4096 --minutes "${2:-8}" --state "$out/state.pt" \
       --iterations "${4:-3000}" --log-dir /tmp/gate_runs --json "$out/gate.json" 2>&1 \
       | grep -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
+  keypoints)
+    # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000) rendered on every core, the
+    # full-width model trained STEPS (default 12,000) at batch 64, resumable: STATE (default
+    # .gpu_state/keypoints_latest.pt, carried) comes in as latest.pt, and checkpoints go back under
+    # $OUT/keypoint_model. The data are made again on each call (the same for the same seed). Then the new model
+    # extracts the clips at CLIPS (default .gpu_clips, from `bench/extraction.py --keep`), one crop a frame and 16.
+    count=${2:-16000}; steps=${3:-12000}; state=${4:-.gpu_state/keypoints_latest.pt}; clips=${5:-.gpu_clips}
+    mkdir -p "$out/keypoint_model"; [ -f "$state" ] && cp "$state" "$out/keypoint_model/latest.pt"
+    python3 - "$count" "$steps" "$out" <<'PY' 2>&1 | grep -v "^WARNING" | tee "$out/keypoints.log"
+import os, sys, time
+from pathlib import Path
+import pipeline  # noqa: F401  (chooses the offscreen GL before mujoco loads)
+from pipeline.extraction.keypoints import KeypointDataset, TrainSettings, train
+from pipeline.extraction.synthetic import SynthSettings, make_dataset
+from pipeline.robot.model import load_robot
+count, steps, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+t = time.time()
+data = make_dataset(load_robot("go2"), Path("/tmp/keypoint_data"), SynthSettings(count=count, seed=21),
+                    progress=lambda done, total: print(f"rendered {done}/{total} {time.time() - t:.0f} s", flush=True),
+                    workers=os.cpu_count())
+print(f"data s {time.time() - t:.0f}", flush=True)
+t = time.time()
+dataset = KeypointDataset(data)
+print(f"load s {time.time() - t:.0f}", flush=True)
+t = time.time()
+report = lambda step, total, loss: step % 500 == 0 and print(f"step {step} loss {loss:.3f} {time.time() - t:.0f} s", flush=True)
+final = train(dataset, out / "keypoint_model", TrainSettings(steps=steps, batch=64, device="cuda"), progress=report)
+print(f"train s {time.time() - t:.0f} -> {final}", flush=True)
+PY
+    for batch in 16 1; do
+      python3 bench/extraction.py --model "$out/keypoint_model/keypoints.pt" --clips-from "$clips" --device cuda \
+        --detect-batch $batch --json "$out/extraction_b$batch.json" 2>&1 | tee "$out/extraction_b$batch.log"
+    done ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

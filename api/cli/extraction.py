@@ -37,6 +37,7 @@ def make_data(
     count: Annotated[int, typer.Option(help="Rendered samples")] = SynthSettings.count,
     seed: Annotated[int, typer.Option()] = SynthSettings.seed,
     crop: Annotated[int, typer.Option(help="Crop side in pixels (the model's input)")] = SynthSettings.crop,
+    workers: Annotated[int, typer.Option(min=1, help="Rendering processes (the data do not depend on it)")] = 1,
 ) -> None:
     """Render randomised poses, views, lights and colours with their 2D landmarks and visibility."""
     robot = load_robot("go2")
@@ -47,6 +48,7 @@ def make_data(
             out,
             SynthSettings(count=count, seed=seed, crop=crop),
             progress=lambda done, total: progress.update(task, completed=done),
+            workers=workers,
         )
     console.print(f"wrote {count} samples to {out}")
 

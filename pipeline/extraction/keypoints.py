@@ -160,7 +160,8 @@ def train(
     resume: bool = True,
     progress: Callable[[int, int, float], None] | None = None,
 ) -> Path:
-    """Train (or resume) and write checkpoints; returns the final checkpoint's path."""
+    """Train (or resume) and write checkpoints; returns the final checkpoint's path: float16 weights with their
+    recipe (the data's settings and these) in its ``trained`` record."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     config = config or ModelConfig(landmarks=len(data.info["landmarks"]), crop=data.info["crop"])
@@ -203,7 +204,8 @@ def train(
         if step % settings.checkpoint_every == 0 or step == settings.steps:
             save_checkpoint(latest, model, data.info["landmarks"], optimizer, schedule, step)
     final = out_dir / "keypoints.pt"
-    save_checkpoint(final, model, data.info["landmarks"], step=step)
+    recipe = {"data": data.info.get("settings", {}), **asdict(settings), "stored": "float16"}
+    save_checkpoint(final, model, data.info["landmarks"], step=step, trained=recipe)
     return final
 
 
@@ -214,14 +216,22 @@ def save_checkpoint(
     optimizer=None,
     schedule=None,
     step: int = 0,
+    trained: dict | None = None,
 ) -> None:
+    """A resumable checkpoint (with the optimiser), or with ``trained`` (its recipe) a final one in float16: half
+    the bytes in the repository, and the detector is as accurate with it."""
+    weights = model.state_dict()
+    if trained is not None:
+        weights = {k: v.half() if v.is_floating_point() else v for k, v in weights.items()}
     state = {
         "format": "unimo.keypoint-model/1",
         "config": asdict(model.config),
         "landmarks": list(landmarks),
-        "model": model.state_dict(),
+        "model": weights,
         "step": step,
     }
+    if trained is not None:
+        state["trained"] = trained
     if optimizer is not None:
         state.update(optimizer=optimizer.state_dict(), schedule=schedule.state_dict())
     tmp = Path(f"{path}.tmp")

@@ -29,6 +29,7 @@ from pipeline import rotations as rot
 from pipeline.generation.choreography import Choreographer
 from pipeline.generation.gaits import gait_sequence
 from pipeline.generation.render import SceneRenderer
+from pipeline.process_pool import map_in_processes
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.camera import Camera
 from pipeline.robot.description import APPEARANCES, CameraSpec
@@ -151,54 +152,44 @@ def visibility(robot: Robot, renderer: SceneRenderer, state: np.ndarray, pixels:
     return visible
 
 
+SHARD = 250  # samples rendered with one seed stream: fixed, so that the data do not depend on the worker count
+
+
+@dataclass
+class _Shard:
+    keypoints: np.ndarray
+    visible: np.ndarray
+    boxes: np.ndarray
+    states: np.ndarray
+    cameras: list[dict]
+    looks: list[str]
+
+
 def make_dataset(
     robot: Robot,
     out_dir: Path,
     settings: SynthSettings = SynthSettings(),
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> Path:
+    """Render ``settings.count`` samples into ``out_dir``, in shards of ``SHARD`` spread over ``workers``
+    processes; each shard's seed comes from ``settings.seed``, so any worker count makes the same data."""
     out_dir = Path(out_dir)
     (out_dir / "images").mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(settings.seed)
-    fk = ForwardKinematics(robot, dtype=torch.float64)
-    poses = _poses(robot, settings, rng)
-    spec = robot.description.camera
-    keypoints = np.zeros((settings.count, len(robot.description.landmarks), 2), dtype=np.float32)
-    visible = np.zeros(keypoints.shape[:2], dtype=bool)
-    boxes = np.zeros((settings.count, 4), dtype=np.float32)
-    cameras, looks = [], []
-    renderers = {
-        look: SceneRenderer(robot.with_appearance(look), _jittered(spec, settings, rng)) for look in _looks(robot)
-    }
-    randomisers = {look: _Randomiser(r.model, rng) for look, r in renderers.items()}
-    for i, state in enumerate(poses):
-        look = _pick_look(robot, settings, rng)
-        renderer, randomiser = renderers[look], randomisers[look]
-        camera = _jittered(spec, settings, rng)
-        renderer.set_camera(camera)
-        randomiser.apply()
-        image = renderer.render(state)
-        randomiser.reset()
-        pixels = camera.project_np(fk.landmarks(torch.tensor(state)).numpy())
-        seen = visibility(robot, renderer, state, pixels)
-        if rng.random() < settings.defect_share:
-            image, unoccluded = degrade(image, pixels, rng)
-            seen &= unoccluded
-        box = crop_box(pixels, rng.uniform(*settings.padding), rng.normal(scale=6, size=2))
-        crop = crop_image(image, box, settings.crop)
-        cv2.imwrite(str(out_dir / "images" / f"{i:06d}.jpg"), crop[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
-        keypoints[i] = (pixels - box[:2]) * settings.crop / box[2]
-        inside = (keypoints[i] >= 0).all(-1) & (keypoints[i] < settings.crop).all(-1)
-        visible[i] = seen & inside
-        boxes[i] = box
-        cameras.append(camera.to_dict())
-        looks.append(look)
+    starts = range(0, settings.count, SHARD)
+    seeds = np.random.SeedSequence(settings.seed).spawn(len(starts))
+    shards = [(start, min(SHARD, settings.count - start), seed) for start, seed in zip(starts, seeds, strict=True)]
+    parts: list[_Shard] = []
+    for part in map_in_processes(_ShardRenderer, (robot, settings, out_dir), shards, max(1, min(workers, len(shards)))):
+        parts.append(part)
         if progress is not None:
-            progress(i + 1, settings.count)
-    for renderer in renderers.values():
-        renderer.close()
+            progress(sum(len(p.looks) for p in parts), settings.count)
     np.savez_compressed(
-        out_dir / "annotations.npz", keypoints=keypoints, visible=visible, boxes=boxes, states=poses.astype(np.float32)
+        out_dir / "annotations.npz",
+        keypoints=np.concatenate([p.keypoints for p in parts]),
+        visible=np.concatenate([p.visible for p in parts]),
+        boxes=np.concatenate([p.boxes for p in parts]),
+        states=np.concatenate([p.states for p in parts]).astype(np.float32),
     )
     info = {
         "format": "unimo.keypoints/1",
@@ -207,11 +198,64 @@ def make_dataset(
         "landmarks": list(robot.description.landmark_names),
         "crop": settings.crop,
         "settings": asdict(settings),
-        "cameras": cameras,
-        "looks": looks,
+        "cameras": [c for p in parts for c in p.cameras],
+        "looks": [look for p in parts for look in p.looks],
     }
     (out_dir / "info.json").write_text(json.dumps(info))
     return out_dir
+
+
+class _ShardRenderer:
+    """Renders shards (first index, count, seed): writes their crops, returns their labels."""
+
+    def __init__(self, robot: Robot, settings: SynthSettings, out_dir: Path):
+        self.robot, self.settings, self.out_dir = robot, settings, out_dir
+        self.fk = ForwardKinematics(robot, dtype=torch.float64)
+
+    def __call__(self, shard: tuple[int, int, np.random.SeedSequence]) -> _Shard:
+        start, count, seed = shard
+        robot, settings = self.robot, self.settings
+        rng = np.random.default_rng(seed)
+        poses = _poses(robot, replace(settings, count=count), rng)
+        spec = robot.description.camera
+        out = _Shard(
+            keypoints=np.zeros((count, len(robot.description.landmarks), 2), dtype=np.float32),
+            visible=np.zeros((count, len(robot.description.landmarks)), dtype=bool),
+            boxes=np.zeros((count, 4), dtype=np.float32),
+            states=poses,
+            cameras=[],
+            looks=[],
+        )
+        renderers = {
+            look: SceneRenderer(robot.with_appearance(look), _jittered(spec, settings, rng)) for look in _looks(robot)
+        }
+        randomisers = {look: _Randomiser(r.model, rng) for look, r in renderers.items()}
+        for i, state in enumerate(poses):
+            look = _pick_look(robot, settings, rng)
+            renderer, randomiser = renderers[look], randomisers[look]
+            camera = _jittered(spec, settings, rng)
+            renderer.set_camera(camera)
+            randomiser.apply()
+            image = renderer.render(state)
+            randomiser.reset()
+            pixels = camera.project_np(self.fk.landmarks(torch.tensor(state)).numpy())
+            seen = visibility(robot, renderer, state, pixels)
+            if rng.random() < settings.defect_share:
+                image, unoccluded = degrade(image, pixels, rng)
+                seen &= unoccluded
+            box = crop_box(pixels, rng.uniform(*settings.padding), rng.normal(scale=6, size=2))
+            crop = crop_image(image, box, settings.crop)
+            name = str(self.out_dir / "images" / f"{start + i:06d}.jpg")
+            cv2.imwrite(name, crop[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+            out.keypoints[i] = (pixels - box[:2]) * settings.crop / box[2]
+            inside = (out.keypoints[i] >= 0).all(-1) & (out.keypoints[i] < settings.crop).all(-1)
+            out.visible[i] = seen & inside
+            out.boxes[i] = box
+            out.cameras.append(camera.to_dict())
+            out.looks.append(look)
+        for renderer in renderers.values():
+            renderer.close()
+        return out
 
 
 def _looks(robot: Robot) -> tuple[str, ...]:
@@ -251,7 +295,8 @@ def _poses(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> n
         choreographer = Choreographer(robot)
         frames = []
         # A pool of choreographed frames (≈100 per program, at most 150 programs: choreography is the slow part).
-        for proposal in GrammarProposer().propose(min(150, max(1, n_chor // 100)), seed=settings.seed):
+        proposals = GrammarProposer().propose(min(150, max(1, n_chor // 100)), seed=int(rng.integers(1 << 30)))
+        for proposal in proposals:
             motion = choreographer(proposal, seed=int(rng.integers(1 << 30))).motion
             frames.append(motion.states[rng.choice(motion.num_frames, size=min(100, motion.num_frames))])
         pool = np.concatenate(frames)

@@ -115,6 +115,10 @@ class Robot:
             body = int(self.model.body_parentid[body])
         return body == root
 
+    def __reduce__(self):
+        """A robot travels to another process as its description (MuJoCo models do not pickle)."""
+        return (_build, (self.description,))
+
     @property
     def builtin(self) -> bool:
         return self.description.model.startswith("builtin:")

@@ -3,6 +3,8 @@ learns, checkpoints that carry their landmark set, inference that follows a clip
 
 from __future__ import annotations
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -53,6 +55,22 @@ def test_the_dataset_labels_every_landmark_with_visibility(go2, dataset_dir):
             assert set(window[window[:, 1] == mujoco.mjtObj.mjOBJ_GEOM, 0].tolist()) & on_robot, (i, k)
 
 
+def test_the_dataset_is_the_same_whatever_the_number_of_rendering_processes(go2, tmp_path, monkeypatch):
+    import pipeline.extraction.synthetic as synthetic
+
+    monkeypatch.setattr(synthetic, "SHARD", 6)  # only this process cuts shards: the workers are handed theirs
+    settings = SynthSettings(count=14, seed=3, crop=64)
+    one, two = (make_dataset(go2, tmp_path / str(n), settings, workers=n) for n in (1, 2))
+    a, b = np.load(one / "annotations.npz"), np.load(two / "annotations.npz")
+    for key in ("keypoints", "visible", "boxes", "states"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert json.loads((one / "info.json").read_text()) == json.loads((two / "info.json").read_text())
+    shard_poses = [set(map(tuple, a["states"][i : i + 6, 7:].round(6))) for i in (0, 6)]
+    assert not shard_poses[0] & shard_poses[1]  # shards draw their own poses, not one another's
+    for i in (0, 6, 13):
+        assert (one / f"images/{i:06d}.jpg").read_bytes() == (two / f"images/{i:06d}.jpg").read_bytes()
+
+
 def test_the_dataset_shows_both_looks_of_a_built_in_robot(dataset_dir):
     looks = KeypointDataset(dataset_dir).info["looks"]
     assert len(looks) == 48 and set(looks) == {"mesh", "primitive"}
@@ -99,7 +117,12 @@ def test_training_lowers_the_loss_and_checkpoints_round_trip(dataset_dir, tmp_pa
     pixels, conf = detector.detect_crops(data.images[:3])
     assert pixels.shape == (3, 20, 2) and conf.shape == (3, 20)
     again = train(data, tmp_path, TrainSettings(steps=40, batch=16), config)  # resumes: nothing left to do
-    assert torch.load(again, weights_only=True)["step"] == 40
+    final = torch.load(again, weights_only=True)
+    assert final["step"] == 40
+    # The final checkpoint is float16 and says how it was made: the data's settings and the training's.
+    assert all(v.dtype == torch.float16 for v in final["model"].values() if v.is_floating_point())
+    assert final["trained"]["data"] == data.info["settings"] and final["trained"]["batch"] == 16
+    assert "optimizer" not in final
 
 
 def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp_path):
