@@ -12,7 +12,7 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.routes import artifacts, batches, dataset, health, motions, stats
+from api.routes import artifacts, batches, dataset, health, motions, stats, uploads
 from services.container import Services
 
 DASHBOARD_DIR = Path(__file__).parent / "dashboard"
@@ -23,16 +23,22 @@ class BodyLimit:
     """Refuse request bodies over `limit` bytes with 413, whether or not they announce their length: the body
     is read (up to the limit) before the app sees the request, so a chunked upload is measured too."""
 
-    def __init__(self, app: ASGIApp, limit: int):
-        self.app, self.limit = app, limit
+    def __init__(self, app: ASGIApp, limit: int, streamed: dict[str, int] | None = None):
+        # streamed: paths whose route reads the body as a stream and enforces its own (larger) limit, refused
+        # here only when they announce more than that.
+        self.app, self.limit, self.streamed = app, limit, streamed or {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         declared = dict(scope.get("headers") or []).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await self._too_large(send)
+        limit = self.streamed.get(scope.get("path", ""), self.limit)
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            await self._too_large(send, limit)
+            return
+        if scope.get("path", "") in self.streamed:
+            await self.app(scope, receive, send)
             return
         chunks, size = [], 0
         while True:
@@ -42,7 +48,7 @@ class BodyLimit:
                 return
             size += len(message.get("body", b""))
             if size > self.limit:
-                await self._too_large(send)
+                await self._too_large(send, self.limit)
                 return
             chunks.append(message.get("body", b""))
             if not message.get("more_body", False):
@@ -50,8 +56,9 @@ class BodyLimit:
         body = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
         await self.app(scope, _replay([body], receive), send)
 
-    async def _too_large(self, send: Send) -> None:
-        body = f'{{"detail":"request body over {self.limit} bytes"}}'.encode()
+    @staticmethod
+    async def _too_large(send: Send, limit: int) -> None:
+        body = f'{{"detail":"request body over {limit} bytes"}}'.encode()
         await send(
             {
                 "type": "http.response.start",
@@ -103,7 +110,9 @@ def create_app(services: Services) -> FastAPI:
     app.state.services = services
     app.add_exception_handler(RequestValidationError, validation_error)  # type: ignore[arg-type]
     app.add_exception_handler(Exception, unexpected_error)
-    for router in (batches.router, motions.router, artifacts.router, stats.router, dataset.router, health.router):
+    routers = (batches.router, uploads.router, motions.router, artifacts.router, stats.router, dataset.router,
+               health.router)  # fmt: skip
+    for router in routers:
         app.include_router(router, prefix="/api/v1")
     app.mount("/static", StaticFiles(directory=DASHBOARD_DIR / "static"), name="static")
 
@@ -120,5 +129,8 @@ def create_app(services: Services) -> FastAPI:
             swagger_favicon_url=f"{vendor}/favicon-32x32.png",
         )  # fmt: skip
 
-    app.add_middleware(BodyLimit, limit=services.settings.max_request_bytes)
+    app.add_middleware(
+        BodyLimit, limit=services.settings.max_request_bytes,
+        streamed={f"/api/v1{uploads.PATH}": services.settings.max_upload_bytes},
+    )  # fmt: skip
     return app

@@ -75,7 +75,19 @@ def read_access(
     return _check(session, _token(authorization, x_api_key))
 
 
+def require_key_id(
+    services: ServicesDep,
+    authorization: Annotated[str | None, Header()] = None,
+    x_api_key: Annotated[str | None, Header()] = None,
+) -> int:
+    """The caller's key, checked in a session of its own that ends at once: for a long request (an upload)
+    that must hold no transaction while it reads its body."""
+    with services.db.session() as session:
+        return _check(session, _token(authorization, x_api_key)).id
+
+
 WriteKey = Annotated[ApiKey, Depends(require_key)]
+WriteKeyId = Annotated[int, Depends(require_key_id)]
 ReadAccess = Depends(read_access)
 
 # Database ids are signed 64-bit integers; anything else is a 422, never an overflow deep in the driver.

@@ -1,5 +1,5 @@
-"""Submitting a batch: resolve its settings against the deployment, take its prompts (given or proposed),
-record it with its candidate motions."""
+"""Submitting a batch: resolve its settings against the deployment, take its prompts (given or proposed) and the
+videos any of them bring (``services.imports``), record it with its candidate motions."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pipeline.prompts.proposal import Proposal, ProposalError
 from services import records
 from services.batch_settings import BatchSettings, SettingsError
 from services.container import Services
+from services.imports import VideoImportError, VideoIn, imported_outputs
 from services.models import Batch
 from services.records import PromptIn
 
@@ -34,6 +35,13 @@ class BatchRequest:
     propose: int | None = None  # this many from the configured proposer
     candidates_per_prompt: int = 1
     name: str = ""
+    videos: tuple[VideoIn | None, ...] = ()  # beside `proposals`: the clip a prompt brings, or None
+
+    def __post_init__(self) -> None:
+        if self.videos and len(self.videos) != len(self.proposals):
+            raise ValueError("videos go one per prompt (None where a prompt brings none)")
+        if any(self.videos) and self.candidates_per_prompt != 1:
+            raise VideoImportError("a prompt that brings its video is one candidate: candidates_per_prompt must be 1")
 
 
 def submit(
@@ -45,7 +53,8 @@ def submit(
     request_digest: str | None = None,
 ) -> tuple[Batch, bool]:
     """Record the batch; (batch, created). SettingsError if its settings name what the deployment lacks,
-    SettingsError or QuotaExceeded if it would make more motions than the deployment allows."""
+    SettingsError or QuotaExceeded if it would make more motions than the deployment allows, VideoImportError if a
+    video it brings cannot be taken (``submitted_by`` may name its own uploads; None: this machine's caller)."""
     if idempotency_key is not None:  # a replay returns its batch before anything else is asked of anyone
         existing = records.replayed_batch(session, submitted_by, idempotency_key, request_digest)
         if existing is not None:
@@ -74,6 +83,13 @@ def submit(
             raise ProposerFailed(f"prompt proposer failed: {exc}") from exc
     else:
         prompts = [PromptIn(p.text, p.details()) for p in request.proposals]
+        for prompt, video in zip(prompts, request.videos, strict=False):
+            if video is not None:  # what generation would have made, checked and written before anything is recorded
+                outputs = imported_outputs(
+                    services.artifacts, limits.deployment(), video, submitted_by, settings.robot, prompt.text,
+                    limits.max_upload_frames,
+                )  # fmt: skip
+                prompt.details["imported"] = outputs
     return records.create_batch(
         session, prompts, settings.record(), request.candidates_per_prompt, request.name, idempotency_key,
         submitted_by, request_digest,

@@ -86,6 +86,14 @@ def validate_pipeline(stages: Sequence[str]) -> tuple[MotionState, ...]:
     return parsed
 
 
+def entry_state(pipeline: Sequence[MotionState], imported: bool) -> MotionState:
+    """Where a pending motion starts: the first stage or, for one that brings its own video, the first stage
+    after generation (a pipeline of generation alone has none: ACCEPTED, which the record does not take)."""
+    if imported and pipeline[0] == MotionState.GENERATING:
+        return next_state(pipeline, MotionState.GENERATING)
+    return pipeline[0]
+
+
 def next_state(pipeline: Sequence[MotionState], current: MotionState) -> MotionState:
     """Where a motion goes when `current` succeeds (pending → first stage, last stage → accepted)."""
     if current == MotionState.PENDING:
@@ -96,7 +104,10 @@ def next_state(pipeline: Sequence[MotionState], current: MotionState) -> MotionS
     return pipeline[i + 1] if i + 1 < len(pipeline) else MotionState.ACCEPTED
 
 
-def check_motion_transition(pipeline: Sequence[MotionState], current: MotionState, target: MotionState) -> None:
+def check_motion_transition(
+    pipeline: Sequence[MotionState], current: MotionState, target: MotionState, imported: bool = False
+) -> None:
+    """Refuse an illegal move; ``imported``: the motion brought its video (it enters after generation)."""
     if current in TERMINAL:
         raise IllegalTransition(f"motion is already {current}")
     if target in (MotionState.REJECTED, MotionState.FAILED):
@@ -104,6 +115,11 @@ def check_motion_transition(pipeline: Sequence[MotionState], current: MotionStat
             raise IllegalTransition("a pending motion can be cancelled, not rejected or failed")
         return
     if target == MotionState.CANCELLED:
+        return
+    if current == MotionState.PENDING:
+        if target != entry_state(pipeline, imported):
+            raise IllegalTransition(f"a pending motion{' that brought its video' * imported} enters at "
+                                    f"{entry_state(pipeline, imported)}, not {target}")  # fmt: skip
         return
     if target != next_state(pipeline, current):
         raise IllegalTransition(f"{current} → {target} is not a legal move")

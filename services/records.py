@@ -142,30 +142,51 @@ def move_motion(
     target: MotionState,
     reason: str | None = None,
     end_stage: str | None = None,
+    imported: bool = False,
 ) -> bool:
-    lifecycle.check_motion_transition(pipeline, current, target)
+    lifecycle.check_motion_transition(pipeline, current, target, imported)
     values: dict[str, Any] = {"state": target, "updated_at": utcnow()}
     if target in (MotionState.REJECTED, MotionState.FAILED):
         values.update(reason=reason, end_stage=end_stage or current)
+    elif reason is not None:
+        values["reason"] = reason
     result = session.execute(update(Motion).where(Motion.id == motion_id, Motion.state == current).values(**values))
     return result.rowcount == 1
 
 
 def start_pending(session: Session, pipeline: Sequence[MotionState], limit: int) -> int:
-    """Move up to `limit` pending motions into the first stage, each with a queued first try."""
-    first = pipeline[0]
+    """Move up to `limit` pending motions into their first stage, each with a queued first try. A motion whose
+    prompt brought its video (``details["imported"]``: the artifacts generation would have made) gets a
+    generation try recorded as done with them and starts after it."""
     rows = session.execute(
-        select(Motion.id, Motion.batch_id)
+        select(Motion.id, Motion.batch_id, Prompt.details)
+        .join(Prompt, Prompt.id == Motion.prompt_id)
         .where(Motion.state == MotionState.PENDING)
         .order_by(Motion.id)
         .limit(limit)
-        .with_for_update(skip_locked=True)
+        .with_for_update(skip_locked=True, of=Motion)
     ).all()
     started = 0
-    for motion_id, batch_id in rows:
-        if move_motion(session, pipeline, motion_id, MotionState.PENDING, first):
-            session.add(StageRun(motion_id=motion_id, batch_id=batch_id, stage=first, attempt=1))
-            started += 1
+    for motion_id, batch_id, details in rows:
+        imported = (details or {}).get("imported")
+        first = lifecycle.entry_state(pipeline, imported is not None)
+        if first in TERMINAL:  # a pipeline of generation alone: nothing to do for a video brought
+            move_motion(session, pipeline, motion_id, MotionState.PENDING, MotionState.CANCELLED,
+                        reason="the pipeline has no stage after generation for a video the batch brought")  # fmt: skip
+            continue
+        if not move_motion(session, pipeline, motion_id, MotionState.PENDING, first, imported=imported is not None):
+            continue
+        if imported is not None and MotionState.GENERATING in pipeline:
+            now = utcnow()
+            session.add(
+                StageRun(
+                    motion_id=motion_id, batch_id=batch_id, stage=MotionState.GENERATING, attempt=1,
+                    state=RunState.SUCCEEDED, outputs=imported, metrics={"imported": True}, worker="import",
+                    started_at=now, finished_at=now,
+                )
+            )  # fmt: skip
+        session.add(StageRun(motion_id=motion_id, batch_id=batch_id, stage=first, attempt=1))
+        started += 1
     return started
 
 

@@ -61,6 +61,9 @@ class Settings(BaseSettings):
     max_active_motions_per_key: int = 100_000  # motions of one API key's batches not yet ended
     max_prompt_chars: int = 2_000
     max_request_bytes: int = 2_000_000
+    # Videos a batch brings (POST /uploads): stored as sent; a stage decodes all its frames into memory at once.
+    max_upload_bytes: int = 200_000_000
+    max_upload_frames: int = 1_500
 
     def deployment(self) -> Deployment:
         """What stage workers are given to resolve the names a batch cites."""

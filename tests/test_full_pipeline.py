@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import pytest
 
+from pipeline.generation.backend import SimGenerator
+from pipeline.robot.model import load_robot
 from services import records
 from services.acceptance import DatasetAcceptor
 from services.batch_settings import BatchSettings
 from services.dataset import DatasetStore
 from services.dispatcher import Dispatcher
+from services.imports import VideoIn, imported_outputs
 from services.lifecycle import MotionState
 from services.models import Motion, StageRun
 from services.presets import with_preset
@@ -36,10 +39,18 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
     prompts = [records.PromptIn(text, Proposal.written(text).details()) for text, _ in PROMPTS]
     settings = Settings(home=tmp_path, poll_s=0.1, reconcile_s=5, lease_s=600)
     quick = BatchSettings.model_validate(with_preset("quick", {"seed": 1})).resolved(settings.deployment())
+    artifacts = ArtifactStore(str(tmp_path / "artifacts"))
+    # A clip filmed elsewhere (here by the sim generator, outside the engine), brought with its prompt by the
+    # operator's imports/: it skips generation and meets the same gates.
+    robot = load_robot("go2")
+    filmed = SimGenerator(robot).generate(Proposal.written("nod twice"), None, robot.canonical_camera, 3, tmp_path)
+    artifacts.put_file("imports/nod.mp4", str(filmed.video))
+    brought = imported_outputs(artifacts, settings.deployment(), VideoIn("imports/nod.mp4"), None, "go2", "nod twice",
+                               settings.max_upload_frames)  # fmt: skip
+    prompts.append(records.PromptIn("nod twice", Proposal.written("nod twice").details() | {"imported": brought}))
     with db.session() as s:
         batch, _ = records.create_batch(s, prompts, quick.record())
         batch_id = batch.id
-    artifacts = ArtifactStore(str(tmp_path / "artifacts"))
     dataset = DatasetStore(tmp_path / "dataset")
     stages = product_stages(alignment_gate=True)  # every stage there is, the opt-in alignment gate too
     dispatcher = Dispatcher(db, stages, artifacts, settings, acceptor=DatasetAcceptor(artifacts, dataset))
@@ -59,6 +70,10 @@ def test_prompts_become_a_dataset_of_exactly_the_accepted_motions(db, ray_local,
         moonwalk = motions[2]
         assert moonwalk.state == MotionState.REJECTED and moonwalk.end_stage == "generating"
         assert "cannot play" in moonwalk.reason
+        imported = motions[3]
+        import_runs = {r.stage: r for r in imported.runs}
+        assert import_runs["generating"].worker == "import" and import_runs["screening"].state == "succeeded"
+        assert imported.state == MotionState.ACCEPTED or imported.end_stage != "generating", imported.reason
         accepted = {m.id for m in motions if m.state == MotionState.ACCEPTED}
         assert accepted, "the playable prompts should make it through on these settings"
         runs = s.query(StageRun).filter(StageRun.motion_id.in_(accepted)).all()

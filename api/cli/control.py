@@ -47,11 +47,35 @@ def submit(
     settings: Annotated[Path | None, typer.Option(help="JSON file of batch settings (gates, stages)")] = None,
     preset: Annotated[str | None, typer.Option(help="Named settings under the batch's own: quick or cpu")] = None,
     idempotency_key: Annotated[str | None, typer.Option(help="Resubmitting with the same key is a no-op")] = None,
+    video: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="A clip for each prompt argument, in order (repeat the option): uploaded, and its motion "
+            'starts after generation. In a .jsonl file, a prompt\'s "video" may name a local mp4 too'
+        ),
+    ] = None,
+    camera: Annotated[
+        Path | None, typer.Option(help="Camera JSON of every --video (default: the robot's canonical camera)")
+    ] = None,
     server: str | None = ServerOption,
     key: str | None = KeyOption,
 ) -> None:
-    """Submit a batch of prompts."""
+    """Submit a batch of prompts, or of videos with their prompts."""
+    videos = list(video or [])
+    if videos and len(videos) != len(prompts or []):
+        err.print(f"[red]error:[/red] {len(videos)} --video for {len(prompts or [])} prompt arguments: give one each")
+        raise typer.Exit(2)
+    filming = None
+    if camera is not None:
+        try:
+            filming = json.loads(camera.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            err.print(f"[red]error:[/red] {camera}: not a camera JSON: {exc}")
+            raise typer.Exit(2) from exc
     items: list[object] = list(prompts or [])
+    if videos:
+        with_camera = {"camera": filming} if filming else {}
+        items = [{"text": t, "video": str(v), **with_camera} for t, v in zip(prompts or [], videos, strict=True)]
     if file is not None:
         items += read_prompt_file(file)
     body: dict[str, object] = {"name": name, "candidates_per_prompt": candidates}
@@ -65,6 +89,11 @@ def submit(
         body["preset"] = preset
     headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
     with api_client(server, key) as client:
+        for item in items:  # a local clip goes up first; the batch names it by its key
+            if isinstance(item, dict) and isinstance(item.get("video"), str) and Path(item["video"]).is_file():
+                with open(item["video"], "rb") as fh:
+                    uploaded = check(client.post("/api/v1/uploads", content=fh, headers={"Content-Type": "video/mp4"}))
+                item["video"] = uploaded["key"]
         batch = check(client.post("/api/v1/batches", json=body, headers=headers))
     console.print(f"batch [bold]{batch['id']}[/bold]: {batch['prompts']} prompts, {batch['motions']} motions")
 

@@ -16,6 +16,7 @@ from api.schemas.responses import BatchOut, BatchPage
 from services import batches, queries, records
 from services.batch_settings import SettingsError
 from services.batches import BatchRequest, NoProposer, ProposerFailed, QuotaExceeded
+from services.imports import VideoImportError
 from services.lifecycle import TERMINAL
 from services.models import Batch, Prompt
 from services.records import IdempotencyConflict
@@ -61,11 +62,15 @@ def submit_batch(
     errors = body.limit_errors(limits.max_prompts_per_batch, limits.max_prompt_chars)
     if errors:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "; ".join(errors))
-    request = BatchRequest(body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name)
+    videos = body.videos()
+    request = BatchRequest(
+        body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name,
+        tuple(videos) if any(videos) else (),
+    )  # fmt: skip
     digest = hashlib.sha256(json.dumps(body.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()
     try:
         batch, created = batches.submit(session, services, request, key.id, idempotency_key, digest)
-    except (SettingsError, NoProposer) as exc:
+    except (SettingsError, NoProposer, VideoImportError) as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
     except QuotaExceeded as exc:
         raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, str(exc)) from None

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from pipeline.prompts.proposal import BehaviourCall, Proposal
 from services.batch_settings import BatchSettings
+from services.imports import VideoImportError, VideoIn, camera_of
 from services.presets import PRESETS, PresetName, with_preset
 
 MAX_DEPTH = 32  # nesting of a request body; settings need 6
@@ -56,6 +57,15 @@ class PromptSpec(BaseModel):
     behaviours: list[BehaviourCall] = Field(
         default_factory=list, description="A program of the built-in vocabulary (only the sim generator needs one)"
     )
+    video: str | None = Field(
+        None,
+        description="A clip this prompt brings instead of generating one: its artifact key (from POST /uploads, or "
+        "the operator's imports/…). Its motion starts at the first stage after generation",
+    )
+    camera: dict[str, Any] | None = Field(
+        None, description="The camera that filmed `video` (width, height, fovy, position, rotation); default: the "
+        "robot's canonical camera at the clip's resolution",
+    )  # fmt: skip
 
     @field_validator("text", "generation_prompt", "instruction", "description")
     @classmethod
@@ -68,6 +78,22 @@ class PromptSpec(BaseModel):
         if not value:
             raise ValueError("must not be blank")
         return value
+
+    @model_validator(mode="after")
+    def _camera_needs_video(self) -> PromptSpec:
+        if self.camera is not None:
+            if self.video is None:
+                raise ValueError("'camera' describes a 'video': give both or neither")
+            try:
+                camera_of(self.camera)
+            except VideoImportError as exc:
+                raise ValueError(f"camera: {exc}") from None
+        return self
+
+    def video_in(self) -> VideoIn | None:
+        if self.video is None:
+            return None
+        return VideoIn(self.video, None if self.camera is None else camera_of(self.camera))
 
     def longest(self) -> int:
         texts = (self.text, self.generation_prompt, self.instruction, self.description)
@@ -112,10 +138,16 @@ class BatchCreate(BaseModel):
     def _one_source(self) -> BatchCreate:
         if bool(self.prompts) == (self.propose is not None):
             raise ValueError("give either a non-empty 'prompts' list or 'propose', not both or neither")
+        if self.candidates_per_prompt != 1 and any(p.video for p in self.prompts):
+            raise ValueError("a prompt that brings its video is one candidate: candidates_per_prompt must be 1")
         return self
 
     def proposals(self) -> list[Proposal]:
         return [p.proposal() for p in self.prompts]
+
+    def videos(self) -> list[VideoIn | None]:
+        """Beside ``proposals()``: the clip each prompt brings, or None."""
+        return [p.video_in() for p in self.prompts]
 
     def limit_errors(self, max_prompts: int, max_chars: int) -> list[str]:
         """Deployment limits (from the settings), checked by the route."""

@@ -8,6 +8,16 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 
+class UploadOut(BaseModel):
+    key: str = Field(description="Name it as a prompt's `video` in POST /batches")
+    bytes: int
+    sha256: str
+    width: int
+    height: int
+    fps: float
+    frames: int
+
+
 class BatchOut(BaseModel):
     id: int
     name: str

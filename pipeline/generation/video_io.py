@@ -46,13 +46,16 @@ class VideoMeta:
 
     @staticmethod
     def of_video(path: str | Path, camera: Camera, robot: str, prompt: str = "") -> VideoMeta:
-        """The metadata of a clip we did not make: its own resolution, fps and frame count, filmed by ``camera``
-        (its pose and vertical field of view, at the video's resolution)."""
-        frames, fps = read_video(path)
-        height, width = frames.shape[1:3]
-        at_size = Camera(width, height, camera.fovy, camera.position, camera.rotation)
-        return VideoMeta.filmed(at_size, fps, len(frames), seed=0, prompt={"text": prompt}, generator="external",
-                                robot=robot, extra={"source": str(path)})  # fmt: skip
+        """The metadata of a clip we did not make, read from the file (every frame decoded)."""
+        return VideoMeta.external(probe_video(path), camera, robot, prompt, str(path))
+
+    @staticmethod
+    def external(probe: VideoProbe, camera: Camera, robot: str, prompt: str, source: str) -> VideoMeta:
+        """A clip we did not make: its own resolution, fps and frame count, filmed by ``camera`` (its pose and
+        vertical field of view, at the video's resolution)."""
+        at_size = Camera(probe.width, probe.height, camera.fovy, camera.position, camera.rotation)
+        return VideoMeta.filmed(at_size, probe.fps, probe.num_frames, seed=0, prompt={"text": prompt},
+                                generator="external", robot=robot, extra={"source": source})  # fmt: skip
 
     def write(self, path: str | Path) -> Path:
         path = Path(path)
@@ -124,6 +127,32 @@ def read_video(path: str | Path) -> tuple[np.ndarray, float]:
     if not frames:
         raise VideoError(f"{path}: the video has no frames")
     return np.stack(frames), float(info["fps"])
+
+
+@dataclass(frozen=True)
+class VideoProbe:
+    width: int
+    height: int
+    fps: float
+    num_frames: int
+
+
+def probe_video(path: str | Path) -> VideoProbe:
+    """What a clip is, found by decoding all of it frame by frame (a file that decodes only in part is refused
+    here, not in a stage), holding one frame at a time."""
+    path = Path(path)
+    if not path.is_file():
+        raise VideoError(f"{path}: no such video")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
+        info = next(reader)
+        (w, h), fps = info["size"], float(info["fps"])
+        count = sum(1 for _ in reader)
+    except (RuntimeError, OSError, StopIteration, KeyError) as exc:
+        raise VideoError(f"{path}: unreadable video: {exc}") from exc
+    if not count or not fps > 0:
+        raise VideoError(f"{path}: the video has no frames" if not count else f"{path}: no frame rate")
+    return VideoProbe(int(w), int(h), fps, count)
 
 
 def read_clip(video: str | Path, meta: VideoMeta) -> np.ndarray:

@@ -45,6 +45,25 @@ def test_embedded_submit_status_cancel_and_keys(tmp_path, monkeypatch):
     assert runner.invoke(app, ["apikey", "revoke", "99"]).exit_code == 1
 
 
+def test_embedded_submit_uploads_the_clips_it_is_given(tmp_path, monkeypatch):
+    import numpy as np
+
+    from pipeline.generation.video_io import write_mp4
+
+    monkeypatch.setenv("UNIMO_HOME", str(tmp_path))
+    clip = tmp_path / "sit.mp4"
+    write_mp4(np.zeros((8, 48, 64, 3), np.uint8), clip, fps=24)
+    jsonl = tmp_path / "clips.jsonl"
+    jsonl.write_text(json.dumps({"text": "waves", "video": str(clip)}) + "\n")
+    result = runner.invoke(app, ["submit", "sits down", "--video", str(clip), "--file", str(jsonl)])
+    assert result.exit_code == 0, result.output
+    assert "2 prompts, 2 motions" in result.stdout
+    uploads = list((tmp_path / "artifacts" / "uploads").rglob("*.mp4"))
+    assert len(uploads) == 1 and uploads[0].read_bytes() == clip.read_bytes()  # one clip, stored once
+    mismatched = runner.invoke(app, ["submit", "sits", "waves", "--video", str(clip)])
+    assert mismatched.exit_code == 2 and "1 --video for 2 prompt arguments" in mismatched.stderr
+
+
 def _write(tmp_path, data):
     path = tmp_path / "settings.json"
     path.write_text(json.dumps(data))

@@ -11,6 +11,7 @@ from services.lifecycle import (
     RunState,
     check_motion_transition,
     check_run_transition,
+    entry_state,
     next_state,
     validate_pipeline,
 )
@@ -43,6 +44,17 @@ def test_the_full_pipeline_walks_every_stage_then_accepts():
 def test_illegal_motion_moves_are_refused(current, target):
     with pytest.raises(IllegalTransition):
         check_motion_transition(FULL, current, target)
+
+
+def test_a_motion_that_brought_its_video_enters_after_generation():
+    check_motion_transition(FULL, MotionState.PENDING, MotionState.SCREENING, imported=True)
+    for target in (MotionState.GENERATING, MotionState.EXTRACTING):
+        with pytest.raises(IllegalTransition):
+            check_motion_transition(FULL, MotionState.PENDING, target, imported=True)
+    assert entry_state(FULL, imported=True) == MotionState.SCREENING and entry_state(FULL, False) == FULL[0]
+    no_generation = [s for s in FULL if s != MotionState.GENERATING]
+    assert entry_state(no_generation, imported=True) == no_generation[0]
+    assert entry_state([MotionState.GENERATING], imported=True) == MotionState.ACCEPTED  # nothing left to do
 
 
 def test_any_active_stage_may_end_rejected_failed_or_cancelled():
