@@ -62,13 +62,12 @@ def submit_batch(
     errors = body.limit_errors(limits.max_prompts_per_batch, limits.max_prompt_chars)
     if errors:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, "; ".join(errors))
-    videos = body.videos()
-    request = BatchRequest(
-        body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name,
-        tuple(videos) if any(videos) else (),
-    )  # fmt: skip
     digest = hashlib.sha256(json.dumps(body.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()
     try:
+        request = BatchRequest(
+            body.settings, tuple(body.proposals()), body.propose, body.candidates_per_prompt, body.name,
+            tuple(body.videos()),
+        )  # fmt: skip
         batch, created = batches.submit(session, services, request, key.id, idempotency_key, digest)
     except (SettingsError, NoProposer, VideoImportError) as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None

@@ -138,8 +138,6 @@ class BatchCreate(BaseModel):
     def _one_source(self) -> BatchCreate:
         if bool(self.prompts) == (self.propose is not None):
             raise ValueError("give either a non-empty 'prompts' list or 'propose', not both or neither")
-        if self.candidates_per_prompt != 1 and any(p.video for p in self.prompts):
-            raise ValueError("a prompt that brings its video is one candidate: candidates_per_prompt must be 1")
         return self
 
     def proposals(self) -> list[Proposal]:
