@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session, selectinload
 from pipeline.tracking.criteria import ERRORS
 from services.lifecycle import STAGES, MotionState, RunState
 from services.models import Batch, Motion, StageRun
+from services.records import IMPORT_WORKER
 
 # Gate metrics worth a histogram on the dashboard, by stage.
 DISTRIBUTION_METRICS: dict[str, tuple[str, ...]] = {
@@ -106,6 +107,7 @@ class Stats:
     funnel: list[GateRow]
     rejection_reasons: dict[str, dict[str, int]]
     distributions: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    imported: int = 0  # motions that brought their video: in no generation row, entered at the next stage
 
 
 def _histogram(values: list[float], bins: int = 20) -> dict[str, Any]:
@@ -131,10 +133,13 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
     states.update(
         dict(session.execute(select(Motion.state, func.count()).where(*motion_filter).group_by(Motion.state)).all())
     )
-    runs = select(StageRun.stage, StageRun.state, func.count())
-    first_tries = select(StageRun.stage, func.count()).where(StageRun.attempt == 1)
+    generated = StageRun.worker.is_(None) | (StageRun.worker != IMPORT_WORKER)  # a brought video was not generated
+    runs = select(StageRun.stage, StageRun.state, func.count()).where(generated)
+    first_tries = select(StageRun.stage, func.count()).where(StageRun.attempt == 1, generated)
+    imported = select(func.count()).select_from(StageRun).where(StageRun.worker == IMPORT_WORKER)
     if batch_id is not None:
         runs, first_tries = runs.where(StageRun.batch_id == batch_id), first_tries.where(StageRun.batch_id == batch_id)
+        imported = imported.where(StageRun.batch_id == batch_id)
     # Each (motion, stage) has one first try and at most one success or cancellation, so plain counts
     # equal distinct-motion counts here, and the (stage, state, attempt) index answers them.
     by_stage: dict[str, dict[str, int]] = defaultdict(dict)
@@ -185,7 +190,7 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
             distributions[stage] = {
                 name: _histogram([m[name] for m in rows if isinstance(m.get(name), int | float)]) for name in names
             }
-    return Stats(sum(states.values()), states, funnel, dict(reasons), distributions)
+    return Stats(sum(states.values()), states, funnel, dict(reasons), distributions, session.scalar(imported) or 0)
 
 
 def _reason_kind(reason: str | None) -> str:

@@ -154,6 +154,9 @@ def move_motion(
     return result.rowcount == 1
 
 
+IMPORT_WORKER = "import"  # the worker of the generation try a motion that brought its video records as done
+
+
 def start_pending(session: Session, pipeline: Sequence[MotionState], limit: int) -> int:
     """Move up to `limit` pending motions into their first stage, each with a queued first try. A motion whose
     prompt brought its video (``details["imported"]``: the artifacts generation would have made) gets a
@@ -181,7 +184,7 @@ def start_pending(session: Session, pipeline: Sequence[MotionState], limit: int)
             session.add(
                 StageRun(
                     motion_id=motion_id, batch_id=batch_id, stage=MotionState.GENERATING, attempt=1,
-                    state=RunState.SUCCEEDED, outputs=imported, metrics={"imported": True}, worker="import",
+                    state=RunState.SUCCEEDED, outputs=imported, metrics={"imported": True}, worker=IMPORT_WORKER,
                     started_at=now, finished_at=now,
                 )
             )  # fmt: skip

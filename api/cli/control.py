@@ -132,6 +132,8 @@ def show_status(client: httpx.Client, batch_id: int | None, as_json: bool) -> No
             g["stage"], *(str(g[k]) for k in ("entered", "passed", "rejected", "failed", "in_progress")), rate
         )
     console.print(funnel if stats["funnel"] else "no stage has run yet")
+    if stats.get("imported"):
+        console.print(f"{stats['imported']} motions brought their video (no generation row): they entered after it")
     reasons = [(stage, why, n) for stage, kinds in stats["rejection_reasons"].items() for why, n in kinds.items()]
     if reasons:
         why = Table("stage", "why", "motions", title="Why the others did not pass")

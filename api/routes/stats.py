@@ -22,4 +22,5 @@ def get_stats(session: SessionDep, batch_id: IdQuery = None) -> StatsOut:
         funnel=funnel,
         rejection_reasons=s.rejection_reasons,
         distributions=s.distributions,
+        imported=s.imported,
     )

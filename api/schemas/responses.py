@@ -90,6 +90,7 @@ class StatsOut(BaseModel):
     funnel: list[GateOut]
     rejection_reasons: dict[str, dict[str, int]]
     distributions: dict[str, dict[str, dict[str, Any]]]
+    imported: int = Field(0, description="Motions that brought their video (POST /uploads): in no generation row")
 
 
 class DatasetManifest(BaseModel):

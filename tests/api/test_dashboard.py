@@ -15,6 +15,8 @@ import pytest
 import uvicorn
 
 from api.app import create_app
+from services import records
+from services.lifecycle import STAGES
 from tests.seed import seed_batch
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -56,7 +58,12 @@ def test_dashboard_renders_the_funnel_and_matches_the_stats_endpoint(services, l
     if services.db.dialect != "sqlite":
         pytest.skip("one database is enough for the browser test")
     seed_batch(services.db, services.artifacts, n=60, name="seeded batch")
+    with services.db.session() as s:  # and a motion that brought its video
+        brought = {"video": "imports/clip.mp4", "video_meta": "video_meta/clip.json"}
+        records.create_batch(s, [records.PromptIn("sits down", {"imported": brought})], {}, name="brought")
+        records.start_pending(s, STAGES, limit=100)
     stats = httpx.get(f"{live_server}/api/v1/stats").json()
+    assert stats["imported"] == 1
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1100})
@@ -75,7 +82,8 @@ def test_dashboard_renders_the_funnel_and_matches_the_stats_endpoint(services, l
             expected = "—" if gate["pass_rate"] is None else f"{100 * gate['pass_rate']:.1f} %"
             assert row.locator(".pass-rate").inner_text() == expected
         assert page.locator("canvas[data-metric='semantic_gate.similarity']").count() == 1
-        assert page.locator("#batches-table tr[data-batch]").count() == 1
+        assert page.locator("#batches-table tr[data-batch]").count() == 2
+        assert "1 motions brought their video" in page.locator("#imported-note").inner_text()
         assert page.locator("#motions-table a", has_text="video").count() > 0
         shot = tmp_path / "dashboard.png"
         page.screenshot(path=str(shot), full_page=True)

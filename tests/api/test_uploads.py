@@ -69,6 +69,9 @@ def test_a_batch_brings_its_clips_and_its_motions_start_at_screening(client, aut
         metas = [json.loads(services.artifacts.get_bytes(runs[m.id]["generating"].outputs["video_meta"]))
                  for m in motions[:2]]  # fmt: skip
         assert all(runs[m.id]["generating"].outputs["video"] == key for m in motions[:2])
+    stats = client.get("/api/v1/stats", params={"batch_id": r.json()["id"]}).json()
+    assert stats["imported"] == 2  # and the generation row counts only the prompt that generates
+    assert {g["stage"]: g["entered"] for g in stats["funnel"]} == {"generating": 1, "screening": 2}
     canonical, given = metas
     assert canonical["prompt"]["text"] == "sits down" and canonical["generator"] == "external"
     assert (canonical["width"], canonical["height"], canonical["num_frames"], canonical["fps"]) == (64, 48, 16, 24.0)

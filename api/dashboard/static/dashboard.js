@@ -67,6 +67,9 @@ function drawFunnel(stats) {
     el("td", {}, g.stage), el("td", { class: "entered" }, g.entered), el("td", { class: "passed" }, g.passed),
     el("td", { class: "rejected" }, g.rejected), el("td", { class: "failed" }, g.failed),
     el("td", { class: "in-progress" }, g.in_progress), el("td", { class: "pass-rate" }, pct(g.pass_rate)))));
+  const note = document.getElementById("imported-note");
+  note.hidden = !stats.imported;
+  note.textContent = `${stats.imported} motions brought their video (uploads): counted from screening on, not as generated`;
   const data = {
     labels: stats.funnel.map((g) => g.stage),
     datasets: [
