@@ -38,6 +38,15 @@ def read_prompt_file(path: Path) -> list[object]:
     return lines
 
 
+def upload_local_videos(client: httpx.Client, items: list[object]) -> None:
+    """Upload, in place, each prompt's ``video`` that names a local file: the batch then names it by its key."""
+    for item in items:
+        if isinstance(item, dict) and isinstance(item.get("video"), str) and Path(item["video"]).is_file():
+            with open(item["video"], "rb") as fh:
+                uploaded = check(client.post("/api/v1/uploads", content=fh, headers={"Content-Type": "video/mp4"}))
+            item["video"] = uploaded["key"]
+
+
 def submit(
     prompts: Annotated[list[str] | None, typer.Argument(help="Prompts (or use --file / --propose)")] = None,
     file: Annotated[Path | None, typer.Option("--file", "-f", help="Prompt file: .txt lines or .jsonl")] = None,
@@ -89,11 +98,7 @@ def submit(
         body["preset"] = preset
     headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
     with api_client(server, key) as client:
-        for item in items:  # a local clip goes up first; the batch names it by its key
-            if isinstance(item, dict) and isinstance(item.get("video"), str) and Path(item["video"]).is_file():
-                with open(item["video"], "rb") as fh:
-                    uploaded = check(client.post("/api/v1/uploads", content=fh, headers={"Content-Type": "video/mp4"}))
-                item["video"] = uploaded["key"]
+        upload_local_videos(client, items)
         batch = check(client.post("/api/v1/batches", json=body, headers=headers))
     console.print(f"batch [bold]{batch['id']}[/bold]: {batch['prompts']} prompts, {batch['motions']} motions")
 

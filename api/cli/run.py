@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from api.cli.common import api_client, check, err
-from api.cli.control import read_prompt_file, show_status
+from api.cli.control import read_prompt_file, show_status, upload_local_videos
 from services import queries
 from services.engine import build_engine
 
@@ -27,7 +27,8 @@ console = Console()
 def run(
     prompts: Annotated[int, typer.Option("--prompts", "-n", help="How many prompts the proposer writes")] = 4,
     file: Annotated[
-        Path | None, typer.Option("--file", "-f", help="Prompt file (.txt lines or .jsonl) instead")
+        Path | None,
+        typer.Option("--file", "-f", help='Prompt file (.txt lines, or .jsonl whose prompts may bring a "video")'),
     ] = None,
     candidates: Annotated[int, typer.Option(help="Candidate motions per prompt")] = 1,
     settings: Annotated[Path | None, typer.Option(help="JSON file of batch settings (gates, stages)")] = None,
@@ -49,6 +50,8 @@ def run(
     else:
         body["propose"] = prompts
     with api_client(None, None, services) as client:
+        if isinstance(body.get("prompts"), list):  # a .jsonl prompt may bring a local clip
+            upload_local_videos(client, body["prompts"])
         batch = check(client.post("/api/v1/batches", json=body))
     batch_id, total = batch["id"], batch["motions"]
     note = f", preset {preset}" + (" (no GPU here)" if preset == "cpu" else "") if preset else ""
