@@ -179,7 +179,7 @@ def start_pending(session: Session, pipeline: Sequence[MotionState], limit: int)
             continue
         if not move_motion(session, pipeline, motion_id, MotionState.PENDING, first, imported=imported is not None):
             continue
-        if imported is not None and MotionState.GENERATING in pipeline:
+        if imported is not None:  # recorded whatever the pipeline: the stages after find the clip as its output
             now = utcnow()
             session.add(
                 StageRun(
