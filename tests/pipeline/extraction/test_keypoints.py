@@ -137,6 +137,15 @@ def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp
     assert kp.shape == (5, 20, 2) and conf.shape == (5, 20) and np.isfinite(kp).all()
 
 
+def test_the_built_in_model_says_how_it_was_made():
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
+
+    state = torch.load(DEFAULT_CHECKPOINT, weights_only=True)
+    trained = state["trained"]  # written by `unimo keypoints train`: the README's recipe, remade from this
+    assert trained["data"]["count"] > 0 and trained["steps"] == state["step"] and trained["stored"] == "float16"
+    assert all(v.dtype == torch.float16 for v in state["model"].values() if v.is_floating_point())
+
+
 @pytest.mark.parametrize("batch", [1, 4])
 def test_the_built_in_model_finds_the_landmarks_of_a_render(go2, batch):
     """One crop at a time, each following the frame before, or a few at once (crops lagging a batch)."""
