@@ -20,8 +20,9 @@ router = APIRouter(prefix=PATH, tags=["uploads"])
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=UploadOut,
-    openapi_extra={"requestBody": {"required": True, "content": {"video/mp4": {"schema": {"type": "string",
-                                                                                          "format": "binary"}}}}},
+    openapi_extra={"requestBody": {"required": True, "description": "The mp4's bytes, as they are (any Content-Type)",
+                                   "content": {"application/octet-stream": {"schema": {"type": "string",
+                                                                                        "format": "binary"}}}}},
 )  # fmt: skip
 async def upload_video(request: Request, services: ServicesDep, key_id: WriteKeyId) -> UploadOut:
     """Store an mp4 (the request body, as sent) for a batch's prompt to name as its `video`. The clip is decoded
