@@ -7,7 +7,7 @@ fps, resolution, frame count, the camera (intrinsics and extrinsics), seed, prom
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -112,8 +112,9 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | Path, fps: float, qualit
     return count
 
 
-def read_video(path: str | Path) -> tuple[np.ndarray, float]:
-    """All frames (T, H, W, 3) uint8 RGB and the fps; clear errors for missing or broken files."""
+def _decode(path: str | Path) -> tuple[dict[str, Any], Iterator[np.ndarray]]:
+    """The stream's header and its frames (H, W, 3) uint8 RGB one at a time; clear errors for missing or broken
+    files, raised as the frames are read."""
     path = Path(path)
     if not path.is_file():
         raise VideoError(f"{path}: no such video")
@@ -121,9 +122,23 @@ def read_video(path: str | Path) -> tuple[np.ndarray, float]:
         reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
         info = next(reader)
         w, h = info["size"]
-        frames = [np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3) for buf in reader]
-    except (RuntimeError, OSError, StopIteration) as exc:
+    except (RuntimeError, OSError, StopIteration, KeyError) as exc:
         raise VideoError(f"{path}: unreadable video: {exc}") from exc
+
+    def frames() -> Iterator[np.ndarray]:
+        try:
+            for buf in reader:
+                yield np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3)
+        except (RuntimeError, OSError) as exc:
+            raise VideoError(f"{path}: unreadable video: {exc}") from exc
+
+    return info, frames()
+
+
+def read_video(path: str | Path) -> tuple[np.ndarray, float]:
+    """All frames (T, H, W, 3) uint8 RGB and the fps; clear errors for missing or broken files."""
+    info, decoded = _decode(path)
+    frames = list(decoded)
     if not frames:
         raise VideoError(f"{path}: the video has no frames")
     return np.stack(frames), float(info["fps"])
@@ -140,18 +155,12 @@ class VideoProbe:
 def probe_video(path: str | Path) -> VideoProbe:
     """What a clip is, found by decoding all of it frame by frame (a file that decodes only in part is refused
     here, not in a stage), holding one frame at a time."""
-    path = Path(path)
-    if not path.is_file():
-        raise VideoError(f"{path}: no such video")
-    try:
-        reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
-        info = next(reader)
-        (w, h), fps = info["size"], float(info["fps"])
-        count = sum(1 for _ in reader)
-    except (RuntimeError, OSError, StopIteration, KeyError) as exc:
-        raise VideoError(f"{path}: unreadable video: {exc}") from exc
+    info, decoded = _decode(path)
+    count = sum(1 for _ in decoded)
+    fps = float(info.get("fps") or 0)
     if not count or not fps > 0:
         raise VideoError(f"{path}: the video has no frames" if not count else f"{path}: no frame rate")
+    w, h = info["size"]
     return VideoProbe(int(w), int(h), fps, count)
 
 
