@@ -257,3 +257,24 @@ def test_the_alignment_gate_can_ask_a_vlm_instead_and_decides_on_prompt_alignmen
         server.close()
     assert aligned.passed and set(aligned.metrics) == {"vlm_prompt_alignment"}  # naturalness is screening's
     assert not not_aligned.passed and "prompt alignment 3" in not_aligned.reason
+
+
+def test_screening_judges_a_clip_a_batch_brought_as_it_judges_a_generated_one(context, store, go2, tmp_path):
+    from pipeline.generation.backend import SimGenerator
+    from pipeline.generation.video_io import write_mp4
+    from pipeline.prompts.proposal import Proposal
+    from services.imports import VideoIn, imported_outputs
+
+    filmed = SimGenerator(go2).generate(Proposal.written("nod twice"), None, go2.canonical_camera, 3, tmp_path)
+    store.put_file("imports/nod.mp4", str(filmed.video))
+    noise = np.random.default_rng(0).integers(0, 255, (48, 240, 416, 3), dtype=np.uint8)  # no robot in it
+    write_mp4(noise, tmp_path / "noise.mp4", fps=24)
+    store.put_file("imports/noise.mp4", str(tmp_path / "noise.mp4"))
+
+    def brought(key: str) -> dict[str, str]:
+        return imported_outputs(store, Deployment(), VideoIn(key), None, "go2", "nod twice", 1500)
+
+    good = stages.screen(context("screening", inputs=brought("imports/nod.mp4"), prompt="nod twice"))
+    assert good.passed, good.reason
+    bad = stages.screen(context("screening", inputs=brought("imports/noise.mp4"), prompt="nod twice"))
+    assert not bad.passed and bad.reason
