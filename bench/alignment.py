@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 import pipeline  # noqa: F401
-from pipeline.alignment.corpus import Augmentation, augment, frame_labels, random_program
+from pipeline.alignment.corpus import Augmentation, augment, frame_labels
 from pipeline.alignment.decode import decode, summarise
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.prompt_defects import PROMPT_DEFECTS
@@ -42,6 +42,7 @@ from pipeline.generation.backend import SimGenerator
 from pipeline.generation.choreography import Choreographer
 from pipeline.motion import Motion
 from pipeline.prompts.grammar import GrammarProposer
+from pipeline.prompts.programs import random_program
 from pipeline.prompts.proposal import Proposal
 from pipeline.robot.model import load_robot
 from services.presets import PRESETS

@@ -5,6 +5,7 @@
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
 #                             | keypoints [COUNT [STEPS [STATE [CLIPS]]]]
+#                             | universal [MINUTES [PROGRAMS [WORLDS [ITERATIONS [STATE]]]]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -71,6 +72,17 @@ PY
       python3 bench/extraction.py --model "$out/keypoint_model/keypoints.pt" --clips-from "$clips" --device cuda \
         --detect-batch $batch --json "$out/extraction_b$batch.json" 2>&1 | tee "$out/extraction_b$batch.log"
     done ;;
+  universal)
+    # The universal tracker (#23, README "Tracking"): PROGRAMS choreographed programs (default 3,000) on every
+    # core, WORLDS worlds (default 8,192), trained MINUTES (default 7) of a run of ITERATIONS (default 3,000),
+    # resumable: STATE (default .gpu_state/universal_state.pt, carried) comes in and goes back as
+    # $OUT/universal_state.pt; the weights go to $OUT/universal.pt once the iterations are done.
+    minutes=${2:-7}; programs=${3:-3000}; worlds=${4:-8192}; iterations=${5:-3000}
+    state=${6:-.gpu_state/universal_state.pt}; [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
+    python3 bench/universal.py --programs "$programs" --worlds "$worlds" --iterations "$iterations" \
+      --minutes "$minutes" --state "$out/universal_state.pt" --out "$out/universal.pt" --device cuda \
+      --workers "$(nproc)" --json "$out/universal_curve.json" 2>&1 | grep -v "Module \|Kernel cache" \
+      | tee "$out/universal.log" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

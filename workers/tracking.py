@@ -3,7 +3,8 @@
 Ray runs up to ``max_concurrency`` tries in one actor at once (threads). Tries that arrive within
 ``pack_wait_s`` of each other are trained together — one TrackingTrainer, one policy per motion,
 sharing the device — so many short motions do not each pay for a whole GPU process. One batch trains
-at a time per actor; the others wait their turn.
+at a time per actor; the others wait their turn. With the universal tracker (``TrackingSettings.tracker``)
+each policy starts from its weights: a motion it tracks as it is is accepted without training.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pipeline.motion.formats.native import read_native
 from pipeline.tracking.config import TrackingSettings
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingResult, TrackingTrainer
+from pipeline.tracking.universal_weights import starting_weights
 from workers.contract import Artifact, StageContext, StageResult
 from workers.stage_io import StageIO
 
@@ -107,7 +109,9 @@ class Track:
         log_dir = batch[0].io.scratch / "runs"
         first = batch[0].ctx
         motions = [j.motion for j in batch]
-        trainer = TrackingTrainer(robot, motions, s.env, s.train, device, log_dir, first.seed, first.gates.tracking)
+        trainer = TrackingTrainer(
+            robot, motions, s.env, s.train, device, log_dir, first.seed, first.gates.tracking, starting_weights(s)
+        )
         results = trainer.train()
         self.batches += 1
         for job, result in zip(batch, results, strict=True):

@@ -34,6 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "cancel": ("api.cli.control", "cancel"),
     "serve": ("api.cli.serve", "serve"),
     "track": ("api.cli.track", "track"),
+    "tracker": ("api.cli.tracker", "app"),
     "run": ("api.cli.run", "run"),
 }
 

@@ -21,6 +21,7 @@ from pipeline.robot.model import load_robot
 from pipeline.tracking.criteria import ERRORS, LABELS
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingTrainer
+from pipeline.tracking.universal_weights import starting_weights
 from services.batch_settings import BatchSettings
 
 console = Console()
@@ -70,8 +71,9 @@ def track(
             rows.append({"name": m.name, "accepted": False, "stop": "infeasible", "reason": check.reason})
     if feasible:
         trainer = TrackingTrainer(
-            robot, feasible, env, train, resolve_device(device or s.device), out, seed, batch.gates.tracking
-        )
+            robot, feasible, env, train, resolve_device(device or s.device), out, seed, batch.gates.tracking,
+            starting_weights(s),
+        )  # fmt: skip
         with progress_bar() as progress:
             task = progress.add_task("tracking", total=train.max_iterations, note="")
 
@@ -82,12 +84,12 @@ def track(
             results = trainer.train(update)
         rows += [{"name": r.name, **r.metrics(), "reason": r.reason} for r in results]
     errors = [f"{LABELS[k][0]}{LABELS[k][1]}" for k in ERRORS]
-    table = Table("motion", "accepted", "stop", "iterations", *errors, "why not")
+    table = Table("motion", "accepted", "stop", "path", "iterations", *errors, "why not")
     for row in rows:
         fig = (f"{row[k]:.1f}" if isinstance(row.get(k), float) else "—" for k in ERRORS)
         table.add_row(
-            row["name"], "yes" if row["accepted"] else "no", row["stop"], str(row.get("iterations", 0)), *fig,
-            row["reason"],
+            row["name"], "yes" if row["accepted"] else "no", row["stop"], row.get("path", "—"),
+            str(row.get("iterations", 0)), *fig, row["reason"],
         )  # fmt: skip
     console.print(table)
     out.mkdir(parents=True, exist_ok=True)

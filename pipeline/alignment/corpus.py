@@ -18,8 +18,9 @@ from pipeline.alignment.features import FEATURE_FPS
 from pipeline.generation.choreography.solver import Choreographer, Choreography
 from pipeline.motion.motion import Motion
 from pipeline.motion.resample import resample
-from pipeline.prompts.proposal import BehaviourCall, Proposal
-from pipeline.prompts.vocabulary import AMPLITUDES, SIDES, TEMPOS, VOCABULARY
+from pipeline.prompts.programs import random_program
+from pipeline.prompts.proposal import Proposal
+from pipeline.prompts.vocabulary import SIDES, VOCABULARY
 from pipeline.robot.model import Robot
 
 STAND = "stand"
@@ -36,27 +37,6 @@ class FrameLabels:
     behaviour: np.ndarray  # (T,) index into LABELS
     lateral: np.ndarray  # (T,) index into LATERAL, IGNORE on stand frames
     count: np.ndarray  # (T,) index into COUNTS, IGNORE where the behaviour does not repeat
-
-
-def random_program(rng: np.random.Generator, max_calls: int = 3) -> tuple[BehaviourCall, ...]:
-    """1…max_calls behaviours with random modifiers, never the same behaviour twice in a row (the recogniser
-    reads two such calls as one)."""
-    calls: list[BehaviourCall] = []
-    for _ in range(int(rng.integers(1, max_calls + 1))):
-        choices = [b for b in VOCABULARY if not calls or b.name != calls[-1].name]
-        b = choices[int(rng.integers(len(choices)))]
-        lateral = str(rng.choice(SIDES))
-        calls.append(
-            BehaviourCall(
-                b.name,
-                tempo=str(rng.choice(list(TEMPOS))) if b.scalable else "",
-                amplitude=str(rng.choice(list(AMPLITUDES))) if b.scalable else "",
-                side=lateral if b.sided else "",
-                direction=lateral if b.directed else "",
-                repetitions=int(rng.integers(1, 4)) if b.repeatable else 1,
-            )
-        )
-    return tuple(calls)
 
 
 def frame_labels(chor: Choreography) -> FrameLabels:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.alignment.corpus import FrameLabels, frame_labels, random_program
+from pipeline.alignment.corpus import FrameLabels, frame_labels
 from pipeline.alignment.features import FEATURE_FPS
 from pipeline.extraction.extract import extract
 from pipeline.extraction.fitting import FitSettings
@@ -29,6 +29,7 @@ from pipeline.generation.video_io import VideoError
 from pipeline.motion.motion import Motion
 from pipeline.motion.resample import resample
 from pipeline.process_pool import map_in_processes
+from pipeline.prompts.programs import random_program
 from pipeline.prompts.proposal import Proposal
 from pipeline.robot.model import Robot, load_robot
 

@@ -9,12 +9,15 @@ two terms the paper adds, anchor upward velocity and pitch rate, use our own.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Literal
 
 from pydantic import ConfigDict
 
 from pipeline.devices import check_device
 from pipeline.robot.description import BEYONDMIMIC_TERMINATIONS, TerminationLimits
+
+UNIVERSAL_WEIGHTS = Path(__file__).parent / "weights" / "universal.pt"  # the built-in universal tracker
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,10 @@ class EnvConfig:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
     envs_per_motion: int = 4096  # parallel worlds per motion; motions packed together share one simulator
+    # Reference frames ahead (policy steps) whose joints and anchor pose join the actor's observation, as a
+    # general tracker's window of the future (GMT). The universal tracker is trained with these, so a
+    # fine-tune from it must see the same: one default for both.
+    future_frames: tuple[int, ...] = (5, 10, 25)
     sim_dt: float = 0.005
     decimation: int = 4  # 50 Hz policy
     # Constraint-solver caps, mjlab's for tracking; None keeps the robot model's own (MuJoCo's 100 iterations,
@@ -99,6 +106,10 @@ class EnvConfig:
     # Fuse the step's deterministic tensor arithmetic with torch.compile (inductor; Triton on a GPU, C++ on
     # the CPU). Costs a compile per process.
     compile: bool = False
+
+    def __post_init__(self) -> None:
+        if any(k < 1 for k in self.future_frames) or len(set(self.future_frames)) != len(self.future_frames):
+            raise ValueError(f"future_frames must be distinct steps ahead (≥ 1), not {self.future_frames}")
 
     def evaluation(self, episodes: int) -> EnvConfig:
         """The gate's episodes: full length from frame 0, friction and mass randomised, observation noise
@@ -206,8 +217,16 @@ class TrackingSettings:
     train: TrainConfig = field(default_factory=TrainConfig)
     pack: int = 4  # tries of one batch trained together in one simulator
     pack_wait_s: float = 2.0  # how long a try waits for others to fill its pack
+    # "universal": the built-in universal tracker judged as it is, fine-tuned from where it falls short;
+    # "scratch": one policy per motion from the reference-following start.
+    tracker: Literal["universal", "scratch"] = "scratch"
 
     def __post_init__(self) -> None:
         check_device(self.device)
         if self.pack < 1 or self.pack_wait_s < 0:
             raise ValueError("pack must be ≥ 1 and pack_wait_s ≥ 0")
+        if self.tracker == "universal" and not UNIVERSAL_WEIGHTS.exists():
+            raise ValueError(
+                f"the universal tracker's weights are not in this checkout ({UNIVERSAL_WEIGHTS.name}): train them "
+                "with `unimo tracker train`, or use the tracker 'scratch'"
+            )

@@ -1,7 +1,9 @@
 """The batched tracking environment (rsl-rl-lib's VecEnv): several motions share one simulator.
 
 Env ``i`` tracks motion ``motion_of[i]``; envs of one motion are contiguous, so each motion's policy
-sees its own slice (``slices``). One ``step`` advances every world by one 50 Hz policy step. On a GPU
+sees its own slice (``slices``). With ``worlds`` instead, one policy (the universal tracker) acts in every
+world and each episode draws its motion anew, more often the motions where episodes fail
+(``AdaptiveSampler.sample_motions``). One ``step`` advances every world by one 50 Hz policy step. On a GPU
 the whole step can be one CUDA graph (``EnvConfig.cuda_graph``, ``capture``): every buffer the step
 touches is persistent and updated in place, and nothing in it waits on the GPU.
 """
@@ -34,23 +36,43 @@ OBSERVATION_LAYOUT = (
 )
 
 
+def future_term(steps_ahead: int) -> str:
+    """The observation term of the reference ``steps_ahead`` policy steps ahead (``terms.reference_ahead``)."""
+    return f"reference_ahead_{steps_ahead}"
+
+
 class TrackingEnv:
-    def __init__(self, robot: Robot, motions: list[Motion], config: EnvConfig, device: str = "cpu", seed: int = 0):
-        if config.envs_per_motion < 1 or not motions:
+    def __init__(
+        self,
+        robot: Robot,
+        motions: list[Motion],
+        config: EnvConfig,
+        device: str = "cpu",
+        seed: int = 0,
+        worlds: int | None = None,
+    ):
+        if config.envs_per_motion < 1 or not motions or (worlds is not None and worlds < 1):
             raise ValueError("a tracking env needs at least one motion and one env per motion")
         if abs(config.sim_dt * config.decimation * POLICY_FPS - 1) > 1e-6:
             raise ValueError("sim_dt × decimation must be the 50 Hz policy step")
         self.robot, self.cfg = robot, config
         self.device = torch.device(device)
         per = config.envs_per_motion
-        self.num_envs, self.num_actions = per * len(motions), len(robot.description.joints)
+        self.universal = worlds is not None
+        self.num_envs = worlds if worlds is not None else per * len(motions)
+        self.num_actions = len(robot.description.joints)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         solver = (config.solver_iterations, config.solver_ls_iterations)
         self.sim = TrackingSim(robot, self.num_envs, config.sim_dt, config.decimation, device, solver)
         self.ref = ReferenceMotions.build(robot, motions, self.device)
-        self.envs_per_motion = per
-        self.motion_of = torch.arange(len(motions), device=self.device).repeat_interleave(per)
-        self.slices = [slice(m * per, (m + 1) * per) for m in range(len(motions))]
+        if self.universal:
+            self.envs_per_motion = 0  # none fixed: each episode draws its motion
+            self.motion_of = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+            self.slices = [slice(0, self.num_envs)]
+        else:
+            self.envs_per_motion = per
+            self.motion_of = torch.arange(len(motions), device=self.device).repeat_interleave(per)
+            self.slices = [slice(m * per, (m + 1) * per) for m in range(len(motions))]
         self.max_episode_length = int(self.ref.length.max())
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.frame = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
@@ -122,6 +144,8 @@ class TrackingEnv:
         for every env and kept where due, so the step never waits for the GPU to say which envs ended."""
         cfg, g, n = self.cfg, self.generator, self.num_envs
         mask, column = envs, envs.unsqueeze(1)
+        if self.universal:
+            self.motion_of.copy_(torch.where(mask, self.sampler.sample_motions(n, g), self.motion_of))
         motion = self.motion_of
         frame = self.sampler.sample(motion, g) if cfg.randomise else torch.zeros_like(motion)
         frame = torch.where(mask, frame, self.frame)
@@ -202,6 +226,10 @@ class TrackingEnv:
             self.sim.joint_vel(),
             self.actions,
         ]
+        for k in self.cfg.future_frames:
+            ahead = self.ref.index(self.motion_of, self.frame + k)
+            ref_ahead = terms.Bodies(self.ref.body_pos[ahead], self.ref.body_quat[ahead])
+            parts.append(terms.reference_ahead(robot, ref_ahead, self.ref.joint_pos[ahead], self.anchor))
         clean = torch.cat(parts, dim=-1)
         body_pos, body_ori = terms.bodies_in_anchor_frame(robot, self.anchor)
         return clean, torch.cat([clean, body_pos, body_ori], dim=-1)
@@ -289,7 +317,8 @@ class TrackingEnv:
     # --- views for several policies ---------------------------------------------------------------
     def observation_sizes(self) -> dict[str, int]:
         j = self.num_actions
-        return {name: (j if size == "J" else size) for name, size in OBSERVATION_LAYOUT}
+        sizes = {name: (j if size == "J" else size) for name, size in OBSERVATION_LAYOUT}
+        return sizes | {future_term(k): j + 9 for k in self.cfg.future_frames}
 
     def __repr__(self) -> str:
-        return f"TrackingEnv({self.num_envs} envs, {len(self.slices)} motions, {self.device})"
+        return f"TrackingEnv({self.num_envs} envs, {len(self.ref.names)} motions, {self.device})"

@@ -10,16 +10,15 @@ import onnx
 from rsl_rl.runners import OnPolicyRunner
 
 from pipeline.robot.model import Robot
-from pipeline.tracking.env import OBSERVATION_LAYOUT, TrackingEnv
+from pipeline.tracking.env import TrackingEnv
 
 
 def observation_layout(env: TrackingEnv, robot: Robot) -> dict:
     d = robot.description
-    sizes = env.observation_sizes()
     offsets, at = {}, 0
-    for name, _ in OBSERVATION_LAYOUT:
-        offsets[name] = [at, at + sizes[name]]
-        at += sizes[name]
+    for name, size in env.observation_sizes().items():
+        offsets[name] = [at, at + size]
+        at += size
     offset = (
         "reference_joint_pos of the next reference frame"
         if env.cfg.action_offset == "reference"
@@ -27,7 +26,14 @@ def observation_layout(env: TrackingEnv, robot: Robot) -> dict:
     )
     return {
         "robot": d.name,
-        "observation": {"size": at, "terms": offsets, "frames": "anchor = root body; *_b terms in its frame"},
+        "observation": {
+            "size": at,
+            "terms": offsets,
+            "frames": "anchor = root body; *_b terms in its frame",
+            # reference_ahead_K: the reference K policy steps ahead (the last frame past the end): its joints,
+            # then its anchor's position (3) and orientation (6D) from the robot's anchor now
+            "future_frames": list(env.cfg.future_frames),
+        },
         "action": {
             "size": env.num_actions,
             "joints": list(d.joints),

@@ -2,7 +2,9 @@
 
 Each motion's time is split into bins; a failure in a bin raises that bin's failure estimate (an
 exponential moving average). Start bins are drawn from the estimate smoothed towards earlier bins,
-mixed with a uniform share so that every part of the motion keeps being practised.
+mixed with a uniform share so that every part of the motion keeps being practised. Across motions (the
+universal tracker, GMT's adaptive sampling), a motion is drawn by its bins' mean failure estimate, with the
+same uniform share.
 """
 
 from __future__ import annotations
@@ -64,3 +66,17 @@ class AdaptiveSampler:
         offset = torch.rand(len(motion), device=self.device, generator=generator) * self.frames_per_bin
         frame = bins * self.frames_per_bin + offset.long()
         return torch.minimum(frame, self.lengths[motion] - 2).clamp_min(0)
+
+    def motion_probabilities(self) -> torch.Tensor:
+        """(M,) how often an episode tracks each motion: by the mean failure estimate over its bins."""
+        failing = (self.failures * self.valid).sum(1) / self.bins
+        total = failing.sum()
+        uniform = torch.full_like(failing, 1.0 / len(failing))
+        focus = torch.where(total > 0, failing / total.clamp_min(1e-12), uniform)
+        return self.uniform_share * uniform + (1 - self.uniform_share) * focus
+
+    def sample_motions(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(count,) motions for new episodes (inverse CDF, capturable like ``sample``)."""
+        cdf = self.motion_probabilities().cumsum(0)
+        u = torch.rand(count, device=self.device, generator=generator) * cdf[-1]
+        return torch.searchsorted(cdf, u, right=True).clamp(max=len(cdf) - 1)

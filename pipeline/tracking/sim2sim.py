@@ -30,6 +30,7 @@ from pipeline.robot.model import Robot
 from pipeline.robot.motors import torque_bounds
 from pipeline.tracking import terms
 from pipeline.tracking.criteria import LABELS, TrackingCriteria
+from pipeline.tracking.env import future_term
 from pipeline.tracking.reference import POLICY_FPS
 from pipeline.tracking.sim import pd_model
 
@@ -92,6 +93,12 @@ def replay(policy_dir: str | Path, robot: Robot, motion: Motion) -> Replay:
             "base_lin_vel_b": rot.np_apply(rot.rotate_inverse, state[3:7], lin_w), "base_ang_vel_b": ang_b,
             "joint_pos_rel": q - default, "joint_vel": qd, "last_action": last,
         }  # fmt: skip
+        for k in layout["observation"].get("future_frames", []):
+            ahead = min(t + k, motion.num_frames - 1)
+            span = slice(ahead, ahead + 1)
+            ref_ahead = terms.Bodies(torch.as_tensor(ref.pos[span]), torch.as_tensor(ref.quat[span]))
+            joints = torch.as_tensor(motion.joint_pos[span], dtype=ref_ahead.pos.dtype)
+            parts[future_term(k)] = _np(terms.reference_ahead(poses, ref_ahead, joints, anchor)[0])
         obs = np.zeros(layout["observation"]["size"], dtype=np.float32)
         for name, (lo, hi) in terms_at.items():
             obs[lo:hi] = parts[name]

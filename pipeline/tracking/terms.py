@@ -117,6 +117,12 @@ def anchor_in_robot_frame(robot: Bodies, ref: Bodies, anchor: int) -> tuple[torc
     return pos, six_d(rot.multiply(rot.conjugate(q), ref.quat[:, anchor]))
 
 
+def reference_ahead(robot: Bodies, ref: Bodies, ref_joint_pos: torch.Tensor, anchor: int) -> torch.Tensor:
+    """A reference frame ahead as the policy sees it (N, J + 9): its joints, and its anchor's position and
+    orientation from the robot's anchor now."""
+    return torch.cat([ref_joint_pos, *anchor_in_robot_frame(robot, ref, anchor)], dim=-1)
+
+
 def bodies_in_anchor_frame(robot: Bodies, anchor: int) -> tuple[torch.Tensor, torch.Tensor]:
     """The robot's bodies seen from its anchor: positions (N, B·3), orientations (N, B·6)."""
     q = robot.quat[:, anchor : anchor + 1].expand_as(robot.quat)

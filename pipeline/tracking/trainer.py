@@ -1,5 +1,5 @@
 """Training tracking policies to the gate's criterion: one PPO policy per motion, several motions sharing one
-simulator.
+simulator; from scratch, or from the universal tracker's weights (``init``).
 
 Each motion gets an rsl-rl-lib ``OnPolicyRunner`` (its PPO, models, TensorBoard logger, save and ONNX
 export) built on a view of its slice of the shared env. ``OnPolicyRunner.learn`` steps an env of its
@@ -11,6 +11,10 @@ every policy by the gate's criteria (``pipeline.tracking.criteria``); a motion s
 - its worst error has stopped falling (``plateau_evaluations``): rejected, "errors plateaued at ...";
 - the budget is spent: accepted only if the last ``success_streak`` evaluations held, else "not tracked
   within budget".
+
+From the universal tracker, the evaluations before any training come first, ``success_streak`` of them: a
+motion they all accept is accepted as the universal policy performs it ("zero_shot", no iteration spent);
+the others are fine-tuned from it by the rules above ("fine_tune"). Each result records its ``path``.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from pipeline.tracking.env import TrackingEnv
 from pipeline.tracking.evaluate import Evaluation, evaluate
 from pipeline.tracking.export import export_policy
 from pipeline.tracking.sim2sim import judge_replay, replay
+from pipeline.tracking.universal_weights import UniversalWeights
 
 
 class MotionSlice:
@@ -73,6 +78,7 @@ class TrackingResult:
     curve: list[dict[str, float]] = field(default_factory=list)  # per evaluation
     mean_reward: list[float] = field(default_factory=list)  # per iteration, per env step
     seconds: float = 0.0
+    path: str = "scratch"  # scratch, zero_shot (the universal policy as it is) or fine_tune (from it)
     checkpoint: Path | None = None
     sim2sim: dict[str, float] = field(default_factory=dict)  # the exported policy replayed in plain MuJoCo
 
@@ -80,7 +86,7 @@ class TrackingResult:
         """What the stage records: the decision, its errors and limits, the learning curve."""
         v = self.verdict
         return {
-            "accepted": self.accepted, "stop": self.stop, "iterations": self.iterations,
+            "accepted": self.accepted, "stop": self.stop, "path": self.path, "iterations": self.iterations,
             "train_seconds": self.seconds, **self.evaluation.summary(),
             "success_share": v.success_share if v else 0.0, "worst": v.worst if v else "",
             "worst_ratio": v.worst_ratio if v else None, "limits": v.limits if v else {},
@@ -99,19 +105,25 @@ class TrackingTrainer:
         log_dir: str | Path | None = None,
         seed: int = 0,
         criteria: TrackingCriteria | None = None,
+        init: UniversalWeights | None = None,
     ):
         torch.manual_seed(seed)
-        self.robot, self.motions, self.train_config = robot, motions, train_config
+        self.robot, self.motions, self.train_config, self.init = robot, motions, train_config, init
         self.criteria = criteria or TrackingCriteria()
         self.env = TrackingEnv(robot, motions, env_config, device, seed)
         self.eval_env = TrackingEnv(robot, motions, env_config.evaluation(self.criteria.episodes), device, seed + 1)
         self.log_dir = Path(log_dir) if log_dir else None
+        if init is not None:
+            init.check_fits(self.env, train_config.ppo)
         self.runners = []
         for i, motion in enumerate(motions):
             run_dir = str(self.log_dir / _safe(motion.name or f"motion{i}")) if self.log_dir else None
             with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models it builds
                 runner = OnPolicyRunner(MotionSlice(self.env, i), train_config.ppo.runner_cfg(), run_dir, device)
-            _start_near_zero(runner)
+            if init is not None:
+                init.load_into(runner)
+            else:
+                start_near_zero(runner)
             self.runners.append(runner)
         self.device = self.env.device
         self.standing = standing_errors(robot, motions, env_config, device)
@@ -144,7 +156,10 @@ class TrackingTrainer:
             return cfg.time_budget_s is None or time.perf_counter() - self._started < cfg.time_budget_s
 
         if it == 0:
-            self._evaluate(0)
+            for _ in range(cfg.success_streak if self.init is not None else 1):
+                self._evaluate(0)
+            for r in self.results:
+                r.path = "scratch" if self.init is None else ("zero_shot" if r.accepted else "fine_tune")
         obs = self.env.get_observations()
         while it < cfg.max_iterations and any(self.active) and in_budget():
             obs, reward_per_step, collect_s = self._rollout(obs)
@@ -176,8 +191,9 @@ class TrackingTrainer:
              for name, module in (("actor", r.alg.actor), ("critic", r.alg.critic))}
             for r in self.runners
         ]  # fmt: skip
+        kept = ("accepted", "stop", "path", "reason", "iterations", "curve", "mean_reward", "seconds")
         record = [
-            {k: getattr(r, k) for k in ("accepted", "stop", "reason", "iterations", "curve", "mean_reward", "seconds")}
+            {k: getattr(r, k) for k in kept}
             | {"episodes": list(r.evaluation.episodes), "eval_reward": r.evaluation.mean_reward}
             for r in self.results
         ]
@@ -322,7 +338,7 @@ class TrackingTrainer:
             result.accepted, result.stop, result.reason = False, "export", decision.reason
 
 
-def _start_near_zero(runner: OnPolicyRunner) -> None:
+def start_near_zero(runner: OnPolicyRunner) -> None:
     """The actor's mean action starts at ≈ 0: with reference-offset actions the untrained policy then follows
     the reference's joints, and learning starts from that instead of from random offsets."""
     with torch.no_grad():

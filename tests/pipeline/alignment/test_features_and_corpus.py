@@ -3,8 +3,6 @@ the choreographer's segments, augmentations that keep labels on their frames."""
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 
@@ -18,7 +16,6 @@ from pipeline.alignment.corpus import (
     Augmentation,
     augment,
     frame_labels,
-    random_program,
 )
 from pipeline.alignment.features import FEATURE_FPS, FEATURES, trajectory_features
 from pipeline.generation.choreography import Choreographer
@@ -59,14 +56,6 @@ def test_labels_follow_the_segments(chor):
     assert (labels.count[on_wave] == COUNTS.index(2)).all()
     assert (labels.count[labels.behaviour == sit] == IGNORE).all()  # sitting is not counted
     assert (labels.lateral[labels.behaviour == LABELS.index(STAND)] == IGNORE).all()
-
-
-def test_random_programs_never_repeat_a_behaviour_back_to_back():
-    rng = np.random.default_rng(0)
-    for _ in range(200):
-        program = random_program(rng)
-        assert 1 <= len(program) <= 3
-        assert all(a.name != b.name for a, b in itertools.pairwise(program))
 
 
 def test_augmented_clips_keep_their_labels_on_their_frames(chor):

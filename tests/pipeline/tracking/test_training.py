@@ -60,7 +60,9 @@ def test_two_motions_train_two_policies_and_export_them(go2, sit, standing, tmp_
     run = results[1].checkpoint.parent
     assert any(run.glob("events.out.tfevents.*"))  # TensorBoard logs
     layout = json.loads((run / "policy.json").read_text())
-    assert layout["observation"]["size"] == 75 and layout["action"]["action_scale"] == 0.25
+    # 75 for the current frame, and (12 joints + 9 anchor) for each of the 3 frames ahead
+    assert layout["observation"]["size"] == 75 + 3 * 21 and layout["observation"]["future_frames"] == [5, 10, 25]
+    assert layout["action"]["action_scale"] == 0.25
     assert layout["action"]["offset"] == "reference" and len(layout["action"]["trim"]) == 12
 
     import shutil

@@ -1,0 +1,102 @@
+"""The universal tracker's motions: random behaviour programs over the whole vocabulary, choreographed by our own
+choreographer, and fast gait-like programs (locomotion behaviours only, quickly); every one must pass the
+tracking gate's feasibility pre-check, so the tracker never learns what the gate would refuse. The shared mocap
+clips are never in it (evaluation only).
+
+Each program draws from its own seed (``SeedSequence(seed).spawn``), so the corpus is the same whatever the
+number of worker processes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from pydantic import ConfigDict
+
+from pipeline.generation.choreography import Choreographer, ChoreographyError
+from pipeline.motion import Motion
+from pipeline.process_pool import map_in_processes
+from pipeline.prompts.programs import random_program
+from pipeline.prompts.proposal import Proposal
+from pipeline.prompts.vocabulary import VOCABULARY
+from pipeline.robot.model import Robot
+from pipeline.tracking.criteria import FeasibilityLimits
+from pipeline.tracking.feasibility import check_reference
+
+GAITS: tuple[str, ...] = ("walk_forward", "back_up", "side_step", "march", "trot_in_place", "prance", "spin")
+
+
+@dataclass(frozen=True)
+class CorpusSettings:
+    __pydantic_config__ = ConfigDict(extra="forbid")
+
+    programs: int = 3000
+    seed: int = 0
+    max_calls: int = 3  # behaviours chained with "then" in one program
+    gait_share: float = 0.25  # programs of locomotion behaviours only, all "quickly"
+
+    def __post_init__(self) -> None:
+        if self.programs < 1 or self.max_calls < 1 or not 0.0 <= self.gait_share <= 1.0:
+            raise ValueError("a corpus needs ≥ 1 program of ≥ 1 call, and gait_share in [0, 1]")
+
+
+@dataclass
+class Corpus:
+    motions: list[Motion]
+    refused: dict[str, int] = field(default_factory=dict)  # programs left out, by the first word of the reason
+
+    @property
+    def frames(self) -> int:
+        return sum(m.num_frames for m in self.motions)
+
+
+class _ProgramMaker:
+    """One process's choreographer: a program's seed in, its feasible motion out (or why it was left out)."""
+
+    def __init__(self, robot: Robot, settings: CorpusSettings, limits: FeasibilityLimits):
+        self.robot = robot
+        self.choreographer = Choreographer(self.robot)
+        self.settings, self.limits = settings, limits
+        self.gaits = tuple(b for b in VOCABULARY if b.name in GAITS)
+
+    def __call__(self, item: tuple[int, np.random.SeedSequence]) -> Motion | str:
+        index, seed = item
+        rng = np.random.default_rng(seed)
+        s = self.settings
+        gait = rng.random() < s.gait_share
+        program = (
+            random_program(rng, s.max_calls, self.gaits, tempo="quickly") if gait else random_program(rng, s.max_calls)
+        )
+        proposal = Proposal.of(program)
+        try:
+            chor = self.choreographer(proposal, name=f"program {index}: {proposal.text}", seed=int(rng.integers(2**31)))
+        except ChoreographyError as exc:
+            return f"choreography: {exc}"
+        decision = check_reference(self.robot, chor.motion, self.limits)
+        if not decision.passed:
+            return f"infeasible: {decision.reason}"
+        return chor.motion.with_meta(calls=[asdict(c) for c in program], gait=gait)
+
+
+def make_corpus(
+    robot: Robot,
+    settings: CorpusSettings,
+    limits: FeasibilityLimits | None = None,
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> Corpus:
+    """``settings.programs`` programs, choreographed in ``workers`` processes; the feasible ones, in order."""
+    seeds = np.random.SeedSequence(settings.seed).spawn(settings.programs)
+    made = map_in_processes(_ProgramMaker, (robot, settings, limits or FeasibilityLimits()), enumerate(seeds), workers)
+    corpus = Corpus([])
+    for done, result in enumerate(made, 1):
+        if isinstance(result, Motion):
+            corpus.motions.append(result)
+        else:
+            kind = result.split(":", 1)[0]
+            corpus.refused[kind] = corpus.refused.get(kind, 0) + 1
+        if progress is not None:
+            progress(done, settings.programs)
+    return corpus

@@ -1,0 +1,146 @@
+"""The universal tracker:
+
+- its corpus is feasible choreography over the vocabulary, fast gaits included, the same whatever the workers;
+- one policy acts in every world, each episode draws its motion, more often the ones that fail;
+- the policy sees a window of the reference's future;
+- training resumes across calls and exports the gate's weights;
+- the gate takes the universal policy as it is where it already tracks a motion (zero-shot), fine-tunes it
+  elsewhere, and refuses an env it was not trained for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from pipeline import rotations as rot
+from pipeline.generation.choreography import Choreographer
+from pipeline.prompts.proposal import parse_prompt
+from pipeline.tracking.config import EnvConfig, PPOConfig, TrainConfig
+from pipeline.tracking.corpus import GAITS, CorpusSettings, make_corpus
+from pipeline.tracking.env import TrackingEnv, future_term
+from pipeline.tracking.feasibility import check_reference
+from pipeline.tracking.sampling import AdaptiveSampler
+from pipeline.tracking.trainer import TrackingTrainer
+from pipeline.tracking.universal import UniversalSettings, UniversalTrainer
+from pipeline.tracking.universal_weights import UniversalWeights
+
+TINY = UniversalSettings(
+    corpus=CorpusSettings(programs=3, seed=0),
+    held_out=CorpusSettings(programs=1, seed=9),
+    worlds=8,
+    iterations=2,
+    eval_interval=1,
+)
+
+
+@pytest.fixture(scope="module")
+def corpus(go2):
+    return make_corpus(go2, CorpusSettings(programs=6, seed=3, gait_share=0.5))
+
+
+def test_the_corpus_is_feasible_choreography_with_fast_gaits(go2, corpus):
+    assert len(corpus.motions) + sum(corpus.refused.values()) == 6
+    assert corpus.motions and all(check_reference(go2, m).passed for m in corpus.motions)
+    gaits = [m for m in corpus.motions if m.meta["gait"]]
+    assert gaits and all(c["name"] in GAITS and c["tempo"] == "quickly" for m in gaits for c in m.meta["calls"])
+    assert all(m.name.startswith("program ") for m in corpus.motions)
+
+
+@pytest.mark.slow
+def test_the_corpus_does_not_depend_on_the_workers(go2, corpus):
+    again = make_corpus(go2, CorpusSettings(programs=6, seed=3, gait_share=0.5), workers=2)
+    assert [m.name for m in again.motions] == [m.name for m in corpus.motions]
+    assert all((a.states == b.states).all() for a, b in zip(again.motions, corpus.motions, strict=True))
+
+
+def test_motions_that_fail_are_drawn_more_often():
+    sampler = AdaptiveSampler(torch.tensor([100, 100, 50]), 25, uniform_share=0.1, decay=1.0)
+    assert torch.allclose(sampler.motion_probabilities(), torch.full((3,), 1 / 3))
+    failed = torch.tensor([True, False, False, False])
+    sampler.record(torch.tensor([2, 0, 1, 1]), torch.tensor([10, 10, 10, 60]), failed)
+    p = sampler.motion_probabilities()
+    assert p[2] == pytest.approx(0.1 / 3 + 0.9) and p[0] == pytest.approx(0.1 / 3)
+    drawn = sampler.sample_motions(2000, torch.Generator().manual_seed(0))
+    assert (drawn == 2).float().mean() > 0.85
+
+
+def test_one_policy_acts_in_every_world_and_each_episode_draws_its_motion(go2, corpus):
+    env = TrackingEnv(go2, corpus.motions, EnvConfig(), worlds=64)
+    assert env.num_envs == 64 and env.slices == [slice(0, 64)]
+    before = env.motion_of.clone()
+    assert len(set(before.tolist())) > 1 and int(before.max()) < len(corpus.motions)
+    env.reset_all()
+    assert not torch.equal(env.motion_of, before)  # new episodes, new draws
+    # An episode's start is within its own motion.
+    assert (env.frame < env.ref.length[env.motion_of]).all()
+
+
+def test_the_policy_sees_the_reference_ahead(go2, corpus):
+    env = TrackingEnv(go2, corpus.motions[:1], EnvConfig(envs_per_motion=2).deterministic(2))
+    sizes = env.observation_sizes()
+    assert [k for k in sizes if k.startswith("reference_ahead")] == [future_term(k) for k in (5, 10, 25)]
+    obs, at, parts = env.get_observations()["policy"], 0, {}
+    for name, size in sizes.items():
+        parts[name] = obs[:, at : at + size]
+        at += size
+    ref = env.ref
+    ahead = parts[future_term(25)]
+    assert torch.allclose(ahead[:, :12], ref.joint_pos[25].expand(2, -1))
+    # The anchor 25 steps ahead, seen from the robot's anchor now (reset onto frame 0 of the reference).
+    a = go2.anchor_index
+    expected = rot.rotate_inverse(ref.body_quat[0, a], ref.body_pos[25, a] - ref.body_pos[0, a])
+    assert torch.allclose(ahead[:, 12:15], expected.expand(2, -1), atol=1e-3)
+
+
+def test_a_run_resumes_and_exports_the_gates_weights(go2, tmp_path):
+    corpus = make_corpus(go2, TINY.corpus).motions
+    held = make_corpus(go2, TINY.held_out).motions
+    state = tmp_path / "state.pt"
+    first = UniversalTrainer(go2, corpus, held, replace(TINY, iterations=1))
+    curve = first.train(checkpoint=state)
+    assert [p["iteration"] for p in curve] == [0, 1] and state.exists()
+    assert set(curve[-1]) >= {"accepted_share", "mpjpe_deg", "mrpe_cm", "motions"}
+
+    with pytest.raises(ValueError, match="another recipe"):
+        UniversalTrainer(go2, corpus, held, TINY).train(checkpoint=state)  # iterations differ: another run
+
+    later = UniversalTrainer(go2, corpus, held, replace(TINY, iterations=1))
+    later.train(checkpoint=state)
+    assert later.iteration == 1 and later.curve == curve  # nothing left to do; the record came back
+
+    weights = UniversalWeights.load(first.export(tmp_path / "universal.pt"))
+    assert weights.recipe["trained"]["iterations"] == 1 and weights.recipe["corpus"]["programs"] == 3
+    assert all(v.dtype == torch.float16 for v in weights.actor.values() if v.is_floating_point())
+    assert weights.observation == first.env.observation_sizes()
+
+
+def test_the_gate_takes_the_universal_policy_zero_shot_or_fine_tunes_it(go2, standing, tmp_path):
+    """Untrained universal weights (they follow the reference's joints) track standing still as they are, and
+    cannot do a rear-up without training: that one is fine-tuned."""
+    rear = replace(Choreographer(go2)(parse_prompt("rear up"), seed=0).motion, name="rear up")
+    untrained = UniversalTrainer(go2, [standing], [standing], replace(TINY, iterations=1))
+    weights = UniversalWeights.load(untrained.export(tmp_path / "universal.pt"))
+    budget = TrainConfig(max_iterations=1, eval_interval=1)
+    still, rearing = TrackingTrainer(go2, [standing, rear], EnvConfig(envs_per_motion=4), budget, init=weights).train()
+    assert still.path == "zero_shot" and still.accepted and still.iterations == 0
+    assert [c["iteration"] for c in still.curve] == [0, 0]  # the streak, before any training
+    assert rearing.path == "fine_tune" and rearing.iterations == 1
+    assert rearing.metrics()["path"] == "fine_tune"
+
+    (scratch,) = TrackingTrainer(go2, [standing], EnvConfig(envs_per_motion=2), budget).train()
+    assert scratch.path == "scratch"
+
+
+def test_the_universal_weights_refuse_an_env_they_were_not_trained_for(go2, standing, tmp_path):
+    weights = UniversalWeights.load(
+        UniversalTrainer(go2, [standing], [standing], replace(TINY, iterations=1)).export(tmp_path / "u.pt")
+    )
+    other = EnvConfig(envs_per_motion=2, future_frames=(5,))
+    with pytest.raises(ValueError, match=r"future_frames must be \(5, 10, 25\)"):
+        TrackingTrainer(go2, [standing], other, TrainConfig(max_iterations=1), init=weights)
+    wider = TrainConfig(max_iterations=1, ppo=PPOConfig(hidden_dims=(64,)))
+    with pytest.raises(ValueError, match="networks are"):
+        TrackingTrainer(go2, [standing], EnvConfig(envs_per_motion=2), wider, init=weights)
