@@ -18,7 +18,8 @@ import torch
 from pipeline import rotations as rot
 from pipeline.generation.choreography import Choreographer
 from pipeline.prompts.proposal import parse_prompt
-from pipeline.tracking.config import EnvConfig, PPOConfig, TrainConfig
+from pipeline.tracking import config
+from pipeline.tracking.config import EnvConfig, PPOConfig, TrackingSettings, TrainConfig
 from pipeline.tracking.corpus import GAITS, CorpusSettings, make_corpus
 from pipeline.tracking.env import TrackingEnv, future_term
 from pipeline.tracking.feasibility import check_reference
@@ -144,3 +145,10 @@ def test_the_universal_weights_refuse_an_env_they_were_not_trained_for(go2, stan
     wider = TrainConfig(max_iterations=1, ppo=PPOConfig(hidden_dims=(64,)))
     with pytest.raises(ValueError, match="networks are"):
         TrackingTrainer(go2, [standing], EnvConfig(envs_per_motion=2), wider, init=weights)
+
+
+def test_a_batch_cannot_ask_for_universal_weights_this_checkout_lacks(monkeypatch, tmp_path):
+    monkeypatch.setattr(config, "UNIVERSAL_WEIGHTS", tmp_path / "universal.pt")
+    with pytest.raises(ValueError, match="weights are not in this checkout"):
+        TrackingSettings(tracker="universal")
+    assert TrackingSettings().tracker == "scratch"
