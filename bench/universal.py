@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -33,7 +34,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    git = shutil.which("git")  # the GPU machine may have none
+    commit = subprocess.run([git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() if git else ""
     device = resolve_device(a.device)
     card = torch.cuda.get_device_name() if device == "cuda" else platform.processor() or "cpu"
     print(f"commit {commit or '?'}, {card}, torch {torch.__version__}", flush=True)
