@@ -35,7 +35,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     git = shutil.which("git")  # the GPU machine may have none
-    commit = subprocess.run([git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() if git else ""
+    commit = ""
+    if git:
+        commit = subprocess.run([git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     device = resolve_device(a.device)
     card = torch.cuda.get_device_name() if device == "cuda" else platform.processor() or "cpu"
     print(f"commit {commit or '?'}, {card}, torch {torch.__version__}", flush=True)
