@@ -73,16 +73,17 @@ PY
         --detect-batch $batch --json "$out/extraction_b$batch.json" 2>&1 | tee "$out/extraction_b$batch.log"
     done ;;
   universal)
-    # The universal tracker (#23, README "Tracking"): PROGRAMS choreographed programs (default 3,000) on every
-    # core, WORLDS worlds (default 8,192), trained MINUTES (default 7) of a run of ITERATIONS (default 3,000),
-    # resumable: STATE (default .gpu_state/universal_state.pt, carried) comes in and goes back as
-    # $OUT/universal_state.pt; the weights go to $OUT/universal.pt once the iterations are done.
-    minutes=${2:-7}; programs=${3:-3000}; worlds=${4:-8192}; iterations=${5:-3000}
+    # The universal tracker (#23, README "Tracking"): MINUTES (default 7) of the recipe's run, its corpus
+    # choreographed on every core; PROGRAMS, WORLDS and ITERATIONS override the recipe's (UniversalSettings).
+    # Resumable: STATE (default .gpu_state/universal_state.pt, carried) comes in and goes back as
+    # $OUT/universal_state.pt, with the weights as they stand in $OUT/universal.pt.
     state=${6:-.gpu_state/universal_state.pt}; [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
-    python3 bench/universal.py --programs "$programs" --worlds "$worlds" --iterations "$iterations" \
-      --minutes "$minutes" --state "$out/universal_state.pt" --out "$out/universal.pt" --device cuda \
-      --workers "$(nproc)" --json "$out/universal_curve.json" 2>&1 | grep -v "Module \|Kernel cache" \
-      | tee "$out/universal.log" ;;
+    overrides=()
+    [ -n "${3:-}" ] && overrides+=(--programs "$3"); [ -n "${4:-}" ] && overrides+=(--worlds "$4")
+    [ -n "${5:-}" ] && overrides+=(--iterations "$5")
+    python3 bench/universal.py "${overrides[@]}" --minutes "${2:-7}" --state "$out/universal_state.pt" \
+      --out "$out/universal.pt" --device cuda --workers "$(nproc)" --json "$out/universal_curve.json" 2>&1 \
+      | grep -v "Module \|Kernel cache" | tee "$out/universal.log" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

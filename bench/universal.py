@@ -1,7 +1,7 @@
 """The universal tracker's recipe on a machine without the control plane's packages (the GPU machine): one call of
 a resumable run, its evaluation curve to JSON. The same as ``unimo tracker train``.
 
-    python bench/universal.py --minutes 7 --programs 3000 --worlds 8192 --state out/state.pt --out out/universal.pt
+    python bench/universal.py --minutes 7 --device cuda --workers 16 --state out/state.pt --out out/universal.pt
 """
 
 from __future__ import annotations
