@@ -10,7 +10,8 @@ from pathlib import Path
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from pipeline.tracking.config import UNIVERSAL_WEIGHTS, PPOConfig, TrackingSettings
+from pipeline.tracking import config
+from pipeline.tracking.config import PPOConfig, TrackingSettings
 from pipeline.tracking.env import TrackingEnv
 
 
@@ -58,4 +59,4 @@ class UniversalWeights:
 
 def starting_weights(settings: TrackingSettings) -> UniversalWeights | None:
     """Where a batch's policies start: the built-in universal tracker, or (None) from scratch."""
-    return UniversalWeights.load(UNIVERSAL_WEIGHTS) if settings.tracker == "universal" else None
+    return UniversalWeights.load(config.UNIVERSAL_WEIGHTS) if settings.tracker == "universal" else None

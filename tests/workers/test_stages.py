@@ -86,6 +86,21 @@ def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
         assert result.outputs["policy_onnx"] == f"m{motion_id:08d}/tracking/1/policy.onnx"
 
 
+def test_with_the_universal_tracker_a_motion_it_already_tracks_is_accepted_without_training(
+    context, motion_key, go2, monkeypatch, tmp_path
+):
+    from pipeline.motion import Motion
+    from pipeline.tracking import config
+    from pipeline.tracking.universal import UniversalSettings, UniversalTrainer
+
+    standing = Motion(np.repeat(go2.default_state()[None], 40, axis=0), 50.0, name="stand")
+    untrained = UniversalTrainer(go2, [standing], [standing], UniversalSettings(worlds=2, iterations=1))
+    monkeypatch.setattr(config, "UNIVERSAL_WEIGHTS", untrained.export(tmp_path / "universal.pt"))
+    result = Track()(context("tracking", 1, {"motion": motion_key(1)}, tracker="universal", **TINY_TRACKING))
+    assert result.passed and result.metrics["path"] == "zero_shot" and result.metrics["iterations"] == 0
+    assert result.outputs["policy_onnx"] == "m00000001/tracking/1/policy.onnx"  # its export, replayed and published
+
+
 def test_an_infeasible_reference_is_rejected_before_any_training(context, store, go2):
     import io
 
