@@ -1,5 +1,6 @@
 """The universal tracker's recipe on a machine without the control plane's packages (the GPU machine): one call of
-a resumable run, its evaluation curve to JSON. The same as ``unimo tracker train``.
+a resumable run (the same as ``unimo tracker train``), then the policy as it stands judged zero-shot on the six
+shared mocap clips (evaluation only, never trained on); the curve and that table to JSON.
 
     python bench/universal.py --minutes 7 --device cuda --workers 16 --state out/state.pt --out out/universal.pt
 """
@@ -8,15 +9,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
-import shutil
-import subprocess
+from dataclasses import replace
 from pathlib import Path
 
-import torch
+from tracking import MOCAP, header  # bench/tracking.py, beside this script
 
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
 from pipeline.devices import resolve_device
+from pipeline.motion.formats.ai4animation import read_ai4animation
 from pipeline.robot.model import load_robot
 from pipeline.tracking.universal import UniversalSettings, train_universal
 
@@ -34,13 +34,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
-    git = shutil.which("git")  # the GPU machine may have none
-    commit = ""
-    if git:
-        commit = subprocess.run([git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     device = resolve_device(a.device)
-    card = torch.cuda.get_device_name() if device == "cuda" else platform.processor() or "cpu"
-    print(f"commit {commit or '?'}, {card}, torch {torch.__version__}", flush=True)
+    print(header(device), flush=True)
     settings = UniversalSettings.load(a.settings, a.programs, a.worlds, a.iterations)
 
     def report(it: int, total: int, point: dict | None) -> None:
@@ -48,21 +43,19 @@ def main() -> None:
             figures = {k: round(v, 3) for k, v in point.items() if isinstance(v, float)}
             print(f"iteration {it}/{total}: {figures}", flush=True)
 
-    run = train_universal(
-        load_robot("go2"),
-        settings,
-        a.state,
-        a.out,
-        a.minutes,
-        device,
-        a.workers,
-        lambda m: print(m, flush=True),
-        report,
-    )
+    say = lambda message: print(message, flush=True)  # noqa: E731
+    run = train_universal(load_robot("go2"), settings, a.state, a.out, a.minutes, device, a.workers, say, report)
     t = run.trainer
     print(f"{'done' if run.done else 'stopped'} at iteration {t.iteration} of {settings.iterations}, {t.seconds:.0f} s")
+    mocap = [replace(read_ai4animation(p), name=f"mocap:{p.stem}") for p in sorted(MOCAP.glob("*.txt"))
+             if p.name != "LICENSE.txt"]  # fmt: skip
+    rows = t.zero_shot(mocap) if mocap else []
+    for row in rows:
+        verdict = "accepted" if row["accepted"] else "rejected"
+        print(f"zero-shot {row['name']:18s} {verdict} MPJPE {row['mpjpe_deg']:.1f}° MRPE {row['mrpe_cm']:.1f} cm  "
+              f"{row['reason'][:90]}")  # fmt: skip
     if a.json:
-        a.json.write_text(json.dumps({"commit": commit, "card": card, "curve": run.curve}, indent=2))
+        a.json.write_text(json.dumps({"header": header(device), "curve": run.curve, "mocap_zero_shot": rows}, indent=2))
 
 
 if __name__ == "__main__":

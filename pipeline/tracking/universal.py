@@ -81,7 +81,8 @@ class UniversalTrainer:
         criteria: TrackingCriteria | None = None,
     ):
         torch.manual_seed(seed)
-        self.settings, self.criteria = settings, criteria or TrackingCriteria()
+        self.robot, self.settings, self.criteria = robot, settings, criteria or TrackingCriteria()
+        self.device = device
         self.env = TrackingEnv(robot, motions, settings.env, device, seed, worlds=settings.worlds)
         self.held_out = held_out
         self.eval_env = TrackingEnv(robot, held_out, settings.env.evaluation(self.criteria.episodes), device, seed + 1)
@@ -131,16 +132,7 @@ class UniversalTrainer:
 
     def evaluate(self) -> dict:
         """Zero-shot on the held-out motions, by the gate's criteria over its randomised episodes."""
-        policy = self.runner.alg.get_policy()
-        policy.eval()
-        rows = []
-        evaluations = evaluate(self.eval_env, [policy] * len(self.held_out))
-        for motion, ev, path, standing in zip(
-            self.held_out, evaluations, self.eval_env.ref.path_length, self.standing, strict=True
-        ):
-            verdict = judge(list(ev.episodes), self.criteria, path, standing)
-            rows.append({"name": motion.name, "accepted": verdict.accepted, "reason": verdict.reason, **ev.summary()})
-        self.runner.alg.train_mode()
+        rows = self._judge(self.eval_env, self.held_out, self.standing)
         mean = lambda key: sum(r[key] for r in rows) / len(rows)  # noqa: E731
         keys = ("mpjpe_deg", "mbpe_mm", "mrpe_cm", "mroe_deg", "completed")
         return {
@@ -150,6 +142,22 @@ class UniversalTrainer:
             **{k: mean(k) for k in keys},
             "motions": rows,
         }
+
+    def zero_shot(self, motions: list[Motion]) -> list[dict]:
+        """The policy as it stands on other motions (the mocap clips, evaluation only), judged as the gate would."""
+        env = TrackingEnv(self.robot, motions, self.settings.env.evaluation(self.criteria.episodes), self.device)
+        return self._judge(env, motions, standing_errors(self.robot, motions, self.settings.env, self.device))
+
+    def _judge(self, env: TrackingEnv, motions: list[Motion], standing: list[dict[str, float]]) -> list[dict]:
+        policy = self.runner.alg.get_policy()
+        policy.eval()
+        rows = []
+        for motion, ev, path, still in zip(motions, evaluate(env, [policy] * len(motions)), env.ref.path_length,
+                                           standing, strict=True):  # fmt: skip
+            verdict = judge(list(ev.episodes), self.criteria, path, still)
+            rows.append({"name": motion.name, "accepted": verdict.accepted, "reason": verdict.reason, **ev.summary()})
+        self.runner.alg.train_mode()
+        return rows
 
     def save_state(self, path: Path) -> None:
         """Everything a later call needs: rsl-rl's state (weights and optimiser), the adaptive sampler's failure
