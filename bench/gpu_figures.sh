@@ -76,14 +76,18 @@ PY
     # The universal tracker (#23, README "Tracking"): MINUTES (default 7) of the recipe's run, its corpus
     # choreographed on every core; PROGRAMS, WORLDS and ITERATIONS override the recipe's (UniversalSettings).
     # Resumable: STATE (default .gpu_state/universal_state.pt, carried) comes in and goes back as
-    # $OUT/universal_state.pt, with the weights as they stand in $OUT/universal.pt.
-    state=${6:-.gpu_state/universal_state.pt}; [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
+    # $OUT/universal_state.pt, with the weights as they stand in $OUT/universal.pt. On a machine still warm from
+    # the last call, that call's state and corpus (kept in /tmp/unimo_universal) are newer and go on instead.
+    keep=/tmp/unimo_universal; mkdir -p "$keep"
+    state=${6:-.gpu_state/universal_state.pt}; [ -f "$keep/state.pt" ] && state=$keep/state.pt
+    [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
     overrides=()
     [ -n "${3:-}" ] && overrides+=(--programs "$3"); [ -n "${4:-}" ] && overrides+=(--worlds "$4")
     [ -n "${5:-}" ] && overrides+=(--iterations "$5")
     python3 bench/universal.py "${overrides[@]}" --minutes "${2:-7}" --state "$out/universal_state.pt" \
-      --out "$out/universal.pt" --device cuda --workers "$(nproc)" --json "$out/universal_curve.json" 2>&1 \
-      | grep -v "Module \|Kernel cache" | tee "$out/universal.log" ;;
+      --out "$out/universal.pt" --device cuda --workers "$(nproc)" --json "$out/universal_curve.json" \
+      --corpus-cache "$keep" 2>&1 | grep -v "Module \|Kernel cache" | tee "$out/universal.log"
+    cp "$out/universal_state.pt" "$keep/state.pt" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'

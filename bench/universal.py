@@ -33,6 +33,7 @@ def main() -> None:
     ap.add_argument("--device", default="auto")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--corpus-cache", type=Path, help="folder where the corpus is kept between calls")
     a = ap.parse_args()
     device = resolve_device(a.device)
     print(header(device), flush=True)
@@ -44,7 +45,9 @@ def main() -> None:
             print(f"iteration {it}/{total}: {figures}", flush=True)
 
     say = lambda message: print(message, flush=True)  # noqa: E731
-    run = train_universal(load_robot("go2"), settings, a.state, a.out, a.minutes, device, a.workers, say, report)
+    run = train_universal(
+        load_robot("go2"), settings, a.state, a.out, a.minutes, device, a.workers, say, report, a.corpus_cache
+    )
     t = run.trainer
     print(f"{'done' if run.done else 'stopped'} at iteration {t.iteration} of {settings.iterations}, {t.seconds:.0f} s")
     mocap = [replace(read_ai4animation(p), name=f"mocap:{p.stem}") for p in sorted(MOCAP.glob("*.txt"))

@@ -56,8 +56,17 @@ def train(
                 console.print(f"iteration {it}: {figures}")
 
         run = train_universal(
-            load_robot("go2"), s, state, out, minutes, resolve_device(device), workers, console.print, report
-        )
+            load_robot("go2"),
+            s,
+            state,
+            out,
+            minutes,
+            resolve_device(device),
+            workers,
+            console.print,
+            report,
+            state.parent,
+        )  # the corpus is kept beside the state, for the run's next call
     if curve is not None:
         curve.write_text(json.dumps(run.curve, indent=2))
     t = run.trainer

@@ -9,8 +9,12 @@ number of worker processes.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import pickle
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydantic import ConfigDict
@@ -86,10 +90,18 @@ def make_corpus(
     limits: FeasibilityLimits | None = None,
     workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
+    cache: Path | None = None,
 ) -> Corpus:
-    """``settings.programs`` programs, choreographed in ``workers`` processes; the feasible ones, in order."""
+    """``settings.programs`` programs, choreographed in ``workers`` processes; the feasible ones, in order. With a
+    ``cache`` folder, a corpus made before with the same robot, settings and limits is read back instead (each call
+    of a resumable run needs the same corpus, and making it takes minutes)."""
+    limits = limits or FeasibilityLimits()
+    key = json.dumps([asdict(robot.description), asdict(settings), asdict(limits)], sort_keys=True, default=str)
+    cached = cache / f"corpus-{hashlib.sha256(key.encode()).hexdigest()[:16]}.pkl" if cache else None
+    if cached is not None and cached.exists():
+        return pickle.loads(cached.read_bytes())
     seeds = np.random.SeedSequence(settings.seed).spawn(settings.programs)
-    made = map_in_processes(_ProgramMaker, (robot, settings, limits or FeasibilityLimits()), enumerate(seeds), workers)
+    made = map_in_processes(_ProgramMaker, (robot, settings, limits), enumerate(seeds), workers)
     corpus = Corpus([])
     for done, result in enumerate(made, 1):
         if isinstance(result, Motion):
@@ -99,4 +111,9 @@ def make_corpus(
             corpus.refused[kind] = corpus.refused.get(kind, 0) + 1
         if progress is not None:
             progress(done, settings.programs)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(corpus))
+        tmp.replace(cached)
     return corpus

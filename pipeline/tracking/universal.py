@@ -219,12 +219,13 @@ def train_universal(
     workers: int = 1,
     say: Callable[[str], None] = print,
     progress: Callable[[int, int, dict | None], None] | None = None,
+    corpus_cache: Path | None = None,
 ) -> UniversalRun:
-    """One call of a universal run (the recipe): choreograph the corpus and the held-out motions, train for
-    ``minutes`` from ``state`` (resumed if present), export the weights to ``out``."""
+    """One call of a universal run (the recipe): choreograph the corpus and the held-out motions (or read them from
+    ``corpus_cache``), train for ``minutes`` from ``state`` (resumed if present), export the weights to ``out``."""
     started = time.perf_counter()
-    corpus = make_corpus(robot, settings.corpus, workers=workers)
-    held = make_corpus(robot, settings.held_out, workers=workers)
+    corpus = make_corpus(robot, settings.corpus, workers=workers, cache=corpus_cache)
+    held = make_corpus(robot, settings.held_out, workers=workers, cache=corpus_cache)
     say(
         f"corpus: {len(corpus.motions)} motions ({corpus.frames} frames; left out {corpus.refused or 'none'}), "
         f"held out {len(held.motions)}; {time.perf_counter() - started:.0f} s"

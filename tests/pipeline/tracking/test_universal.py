@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import replace
 
 import pytest
@@ -20,7 +21,7 @@ from pipeline.generation.choreography import Choreographer
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.tracking import config
 from pipeline.tracking.config import EnvConfig, PPOConfig, TrackingSettings, TrainConfig
-from pipeline.tracking.corpus import GAITS, CorpusSettings, make_corpus
+from pipeline.tracking.corpus import GAITS, Corpus, CorpusSettings, make_corpus
 from pipeline.tracking.env import TrackingEnv, future_term
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.sampling import AdaptiveSampler
@@ -55,6 +56,19 @@ def test_the_corpus_does_not_depend_on_the_workers(go2, corpus):
     again = make_corpus(go2, CorpusSettings(programs=6, seed=3, gait_share=0.5), workers=2)
     assert [m.name for m in again.motions] == [m.name for m in corpus.motions]
     assert all((a.states == b.states).all() for a, b in zip(again.motions, corpus.motions, strict=True))
+
+
+def test_a_cached_corpus_is_read_back_and_another_recipe_is_made_afresh(go2, corpus, tmp_path):
+    settings = CorpusSettings(programs=6, seed=3, gait_share=0.5)
+    made = make_corpus(go2, settings, cache=tmp_path)
+    (cached,) = tmp_path.glob("corpus-*.pkl")
+    assert [m.name for m in made.motions] == [m.name for m in corpus.motions]
+    again = make_corpus(go2, settings, cache=tmp_path)
+    assert all((a.states == b.states).all() for a, b in zip(again.motions, made.motions, strict=True))
+    cached.write_bytes(pickle.dumps(Corpus(made.motions[:1])))  # what is read back is the file, not a new corpus
+    assert [m.name for m in make_corpus(go2, settings, cache=tmp_path).motions] == [made.motions[0].name]
+    make_corpus(go2, CorpusSettings(programs=1, seed=4), cache=tmp_path)
+    assert len(list(tmp_path.glob("corpus-*.pkl"))) == 2 and cached.exists()
 
 
 def test_motions_that_fail_are_drawn_more_often():
