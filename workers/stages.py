@@ -194,6 +194,8 @@ def geometric(ctx: StageContext) -> StageResult:
             fit.reprojection_px,
             fit.frame_states,
             fit.fps,
+            fit.keypoints,
+            fit.confidences,
             gates.reprojection_mean_max_px,
             gates.reprojection_frame_max_px,
             ctx.settings,

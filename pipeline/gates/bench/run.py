@@ -127,8 +127,8 @@ class GateBench:
         record(
             "geometric_gate",
             geometric_gate(
-                fit.reprojection_px, fit.frame_states, made.meta.fps, g.reprojection_mean_max_px,
-                g.reprojection_frame_max_px, s.geometric_gate,
+                fit.reprojection_px, fit.frame_states, made.meta.fps, result.keypoints, fit.confidences,
+                g.reprojection_mean_max_px, g.reprojection_frame_max_px, s.geometric_gate,
             ),
         )  # fmt: skip
         recognition = decode(self.recogniser.probabilities(fit.motion))
