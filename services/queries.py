@@ -108,6 +108,8 @@ class Stats:
     rejection_reasons: dict[str, dict[str, int]]
     distributions: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
     imported: int = 0  # motions that brought their video: in no generation row, entered at the next stage
+    # The tracking gate's decisions by the path each took (zero_shot, fine_tune, scratch): {path: {state: n}}
+    tracking_paths: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def _histogram(values: list[float], bins: int = 20) -> dict[str, Any]:
@@ -190,7 +192,23 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
             distributions[stage] = {
                 name: _histogram([m[name] for m in rows if isinstance(m.get(name), int | float)]) for name in names
             }
-    return Stats(sum(states.values()), states, funnel, dict(reasons), distributions, session.scalar(imported) or 0)
+    return Stats(
+        sum(states.values()), states, funnel, dict(reasons), distributions, session.scalar(imported) or 0,
+        _tracking_paths(session, batch_id),
+    )  # fmt: skip
+
+
+def _tracking_paths(session: Session, batch_id: int | None) -> dict[str, dict[str, int]]:
+    """How many tracking decisions took each path, accepted and rejected (a run from before paths: "unrecorded")."""
+    path = StageRun.metrics["path"].as_string()
+    decided = StageRun.state.in_((RunState.SUCCEEDED, RunState.REJECTED))
+    query = select(path, StageRun.state, func.count()).where(StageRun.stage == MotionState.TRACKING, decided)
+    if batch_id is not None:
+        query = query.where(StageRun.batch_id == batch_id)
+    paths: dict[str, dict[str, int]] = defaultdict(lambda: dict.fromkeys(("accepted", "rejected"), 0))
+    for name, state, n in session.execute(query.group_by(path, StageRun.state)).all():
+        paths[name or "unrecorded"]["accepted" if state == RunState.SUCCEEDED else "rejected"] += n
+    return dict(paths)
 
 
 def _reason_kind(reason: str | None) -> str:

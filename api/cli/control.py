@@ -139,6 +139,11 @@ def show_status(client: httpx.Client, batch_id: int | None, as_json: bool) -> No
     console.print(funnel if stats["funnel"] else "no stage has run yet")
     if stats.get("imported"):
         console.print(f"{stats['imported']} motions brought their video (no generation row): they entered after it")
+    if stats.get("tracking_paths"):
+        paths = ", ".join(
+            f"{p} {n['accepted']} accepted / {n['rejected']} rejected" for p, n in stats["tracking_paths"].items()
+        )
+        console.print(f"tracking started: {paths}")
     reasons = [(stage, why, n) for stage, kinds in stats["rejection_reasons"].items() for why, n in kinds.items()]
     if reasons:
         why = Table("stage", "why", "motions", title="Why the others did not pass")

@@ -23,4 +23,5 @@ def get_stats(session: SessionDep, batch_id: IdQuery = None) -> StatsOut:
         rejection_reasons=s.rejection_reasons,
         distributions=s.distributions,
         imported=s.imported,
+        tracking_paths=s.tracking_paths,
     )

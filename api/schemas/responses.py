@@ -91,6 +91,11 @@ class StatsOut(BaseModel):
     rejection_reasons: dict[str, dict[str, int]]
     distributions: dict[str, dict[str, dict[str, Any]]]
     imported: int = Field(0, description="Motions that brought their video (POST /uploads): in no generation row")
+    tracking_paths: dict[str, dict[str, int]] = Field(
+        default_factory=dict,
+        description="Tracking decisions by the path each took: zero_shot (the universal policy as it is), fine_tune "
+        "(from the universal weights), scratch; each {accepted, rejected}",
+    )
 
 
 class DatasetManifest(BaseModel):

@@ -254,6 +254,11 @@ def test_stats_give_the_funnel_pass_rates_and_distributions(client, services):
     assert hist["count"] == 40 and sum(hist["counts"]) == 40
     if sem["rejected"]:
         assert stats["rejection_reasons"]["semantic_gate"]["similarity"] == sem["rejected"]
+    paths = stats["tracking_paths"]  # which start each tracking decision took, from the stage's metrics
+    assert set(paths) <= {"zero_shot", "fine_tune", "scratch"} and len(paths) > 1
+    assert sum(p["accepted"] for p in paths.values()) == gates["tracking"]["passed"]
+    assert sum(p["rejected"] for p in paths.values()) == gates["tracking"]["rejected"]
+    assert paths.get("zero_shot", {"rejected": 0})["rejected"] == 0
     overall = client.get("/api/v1/stats").json()
     assert overall["total"] == 50
     assert client.get("/api/v1/stats", params={"batch_id": other}).json()["total"] == 10

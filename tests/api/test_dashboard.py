@@ -84,6 +84,11 @@ def test_dashboard_renders_the_funnel_and_matches_the_stats_endpoint(services, l
         assert page.locator("canvas[data-metric='semantic_gate.similarity']").count() == 1
         assert page.locator("#batches-table tr[data-batch]").count() == 2
         assert "1 motions brought their video" in page.locator("#imported-note").inner_text()
+        assert stats["tracking_paths"]
+        for path, n in stats["tracking_paths"].items():
+            row = page.locator(f"#paths-table tr[data-path={path}]")
+            assert row.locator(".accepted").inner_text() == str(n["accepted"])
+            assert row.locator(".rejected").inner_text() == str(n["rejected"])
         assert page.locator("#motions-table a", has_text="video").count() > 0
         shot = tmp_path / "dashboard.png"
         page.screenshot(path=str(shot), full_page=True)
