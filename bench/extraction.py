@@ -33,6 +33,7 @@ import cv2
 import imageio_ffmpeg
 import numpy as np
 import torch
+from shared_data import MOCAP  # bench/shared_data.py, beside this script
 
 import pipeline  # noqa: F401
 from pipeline import rotations as rot
@@ -48,8 +49,6 @@ from pipeline.motion.resample import resample
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.description import APPEARANCES
 from pipeline.robot.model import load_robot
-
-MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
 
 
 def errors(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:

@@ -23,6 +23,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
+from shared_data import MOCAP  # bench/shared_data.py, beside this script
 from torch.utils._python_dispatch import TorchDispatchMode
 
 import pipeline  # noqa: F401
@@ -37,7 +38,6 @@ from pipeline.tracking.env import TrackingEnv
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingTrainer
 
-MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ai4animation_go2"
 CHOREOGRAPHED = ["sit down", "bow", "turn around", "walk forward"]
 
 

@@ -12,7 +12,8 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from tracking import MOCAP, header  # bench/tracking.py, beside this script
+from shared_data import MOCAP  # bench/shared_data.py, beside this script
+from tracking import header  # bench/tracking.py
 
 import pipeline  # noqa: F401  (picks the GL backend before mujoco loads)
 from pipeline.devices import resolve_device
