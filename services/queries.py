@@ -199,15 +199,17 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
 
 
 def _tracking_paths(session: Session, batch_id: int | None) -> dict[str, dict[str, int]]:
-    """How many tracking decisions took each path, accepted and rejected (a run from before paths: "unrecorded")."""
-    path = StageRun.metrics["path"].as_string()
+    """How many tracking decisions took each path, accepted and rejected; "infeasible": refused by the pre-check
+    before any policy ran; "unrecorded": a decision from before paths were recorded."""
+    path, stop = StageRun.metrics["path"].as_string(), StageRun.metrics["stop"].as_string()
     decided = StageRun.state.in_((RunState.SUCCEEDED, RunState.REJECTED))
-    query = select(path, StageRun.state, func.count()).where(StageRun.stage == MotionState.TRACKING, decided)
+    query = select(path, stop, StageRun.state, func.count()).where(StageRun.stage == MotionState.TRACKING, decided)
     if batch_id is not None:
         query = query.where(StageRun.batch_id == batch_id)
     paths: dict[str, dict[str, int]] = defaultdict(lambda: dict.fromkeys(("accepted", "rejected"), 0))
-    for name, state, n in session.execute(query.group_by(path, StageRun.state)).all():
-        paths[name or "unrecorded"]["accepted" if state == RunState.SUCCEEDED else "rejected"] += n
+    for name, why, state, n in session.execute(query.group_by(path, stop, StageRun.state)).all():
+        name = name or ("infeasible" if why == "infeasible" else "unrecorded")
+        paths[name]["accepted" if state == RunState.SUCCEEDED else "rejected"] += n
     return dict(paths)
 
 

@@ -37,10 +37,13 @@ def seed_batch(db, artifacts, n: int = 20, seed: int = 0, name: str = "seeded") 
                 metrics, passed = {"reprojection_mean_px": mean, "reprojection_max_px": mx}, mean < 20 and mx < 100
                 reason = None if passed else f"reprojection mean {mean:.1f} px, max {mx:.1f} px"
             elif stage == "tracking":
-                path = str(rng.choice(["zero_shot", "fine_tune", "scratch"]))
-                metrics = {"mpjpe_deg": float(rng.gamma(3, 1.2)), "mbpe_mm": float(rng.gamma(4, 10)), "path": path}
-                passed = path == "zero_shot" or rng.random() > 0.2
-                reason = None if passed else "not tracked within budget: worst-second MRPE 31.0 cm"
+                path = str(rng.choice(["zero_shot", "fine_tune", "scratch", "infeasible"], p=[0.3, 0.3, 0.3, 0.1]))
+                if path == "infeasible":  # refused by the pre-check: no policy, no path
+                    metrics, passed, reason = {"stop": "infeasible"}, False, "infeasible: a joint moves at 42 rad/s"
+                else:
+                    metrics = {"mpjpe_deg": float(rng.gamma(3, 1.2)), "mbpe_mm": float(rng.gamma(4, 10)), "path": path}
+                    passed = path == "zero_shot" or rng.random() > 0.2
+                    reason = None if passed else "not tracked within budget: worst-second MRPE 31.0 cm"
             with db.session() as s:
                 records.record_success(
                     s,

@@ -94,7 +94,8 @@ class StatsOut(BaseModel):
     tracking_paths: dict[str, dict[str, int]] = Field(
         default_factory=dict,
         description="Tracking decisions by the path each took: zero_shot (the universal policy as it is), fine_tune "
-        "(from the universal weights), scratch; each {accepted, rejected}",
+        "(from the universal weights), scratch, infeasible (refused by the pre-check, no policy ran); each "
+        "{accepted, rejected}",
     )
 
 

@@ -255,7 +255,8 @@ def test_stats_give_the_funnel_pass_rates_and_distributions(client, services):
     if sem["rejected"]:
         assert stats["rejection_reasons"]["semantic_gate"]["similarity"] == sem["rejected"]
     paths = stats["tracking_paths"]  # which start each tracking decision took, from the stage's metrics
-    assert set(paths) <= {"zero_shot", "fine_tune", "scratch"} and len(paths) > 1
+    assert set(paths) <= {"zero_shot", "fine_tune", "scratch", "infeasible"} and len(paths) > 1
+    assert paths.get("infeasible", {"accepted": 0})["accepted"] == 0
     assert sum(p["accepted"] for p in paths.values()) == gates["tracking"]["passed"]
     assert sum(p["rejected"] for p in paths.values()) == gates["tracking"]["rejected"]
     assert paths.get("zero_shot", {"rejected": 0})["rejected"] == 0

@@ -72,7 +72,8 @@ function drawFunnel(stats) {
   note.textContent = `${stats.imported} motions brought their video (uploads): counted from screening on, not as generated`;
   // How tracking decisions started: the universal policy as it is, fine-tuned from it, or trained from scratch.
   const paths = document.getElementById("paths-table");
-  const names = { zero_shot: "zero-shot (universal policy)", fine_tune: "fine-tuned from universal", scratch: "from scratch" };
+  const names = { zero_shot: "zero-shot (universal policy)", fine_tune: "fine-tuned from universal", scratch: "from scratch",
+    infeasible: "pre-check (infeasible, no policy)" };
   paths.hidden = Object.keys(stats.tracking_paths).length === 0;
   paths.tBodies[0].replaceChildren(...Object.entries(stats.tracking_paths).map(([path, n]) => el("tr", { "data-path": path },
     el("td", {}, names[path] ?? path), el("td", { class: "accepted" }, n.accepted), el("td", { class: "rejected" }, n.rejected))));
