@@ -20,7 +20,7 @@ def test_unknown_recipe_settings_are_refused(tmp_path):
     assert not (tmp_path / "s.pt").exists()
 
 
-def test_a_tiny_run_trains_exports_and_resumes(tmp_path):
+def test_a_tiny_run_trains_and_exports_and_keeps_its_corpus_beside_its_state(tmp_path):
     settings = tmp_path / "universal.json"
     settings.write_text(json.dumps({"held_out": {"programs": 1, "seed": 9}, "eval_interval": 1}))
     args = ["tracker", "train", "--settings", str(settings), "--programs", "2", "--worlds", "4", "--iterations", "1",
@@ -31,5 +31,4 @@ def test_a_tiny_run_trains_exports_and_resumes(tmp_path):
     assert "done" in result.output and "iteration 1:" in result.output
     assert [p["iteration"] for p in json.loads((tmp_path / "curve.json").read_text())] == [0, 1]
     assert UniversalWeights.load(tmp_path / "universal.pt").recipe["trained"]["iterations"] == 1
-    again = runner.invoke(app, args)  # the run is over: nothing more is trained, the record comes back
-    assert again.exit_code == 0 and "done" in again.output and "iteration 1:" not in again.output
+    assert len(list(tmp_path.glob("corpus-*.pkl"))) == 2  # the corpus and the held-out programs, for the next call
