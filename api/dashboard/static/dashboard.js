@@ -75,7 +75,10 @@ function drawFunnel(stats) {
   const names = { zero_shot: "zero-shot (universal policy)", fine_tune: "fine-tuned from universal", scratch: "from scratch",
     infeasible: "pre-check (infeasible, no policy)" };
   paths.hidden = Object.keys(stats.tracking_paths).length === 0;
-  paths.tBodies[0].replaceChildren(...Object.entries(stats.tracking_paths).map(([path, n]) => el("tr", { "data-path": path },
+  const order = Object.keys(names);
+  const rank = (path) => (order.includes(path) ? order.indexOf(path) : order.length);
+  const entries = Object.entries(stats.tracking_paths).sort(([a], [b]) => rank(a) - rank(b));
+  paths.tBodies[0].replaceChildren(...entries.map(([path, n]) => el("tr", { "data-path": path },
     el("td", {}, names[path] ?? path), el("td", { class: "accepted" }, n.accepted), el("td", { class: "rejected" }, n.rejected))));
   const data = {
     labels: stats.funnel.map((g) => g.stage),
