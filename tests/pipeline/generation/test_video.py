@@ -83,11 +83,10 @@ def test_broken_videos_fail_clearly(tmp_path):
 
 
 def test_finetune_set_layout(go2, tmp_path, small_camera):
-    from pipeline.prompts.grammar import GrammarProposer
-
     views = orbit_views(go2, 3, seed=1)
     assert views[0] == go2.canonical_camera and len({v.position for v in views}) == 3
-    csv_path = export_finetune_set(go2, GrammarProposer().propose(1, seed=3), views=2, out_dir=tmp_path, seed=3)
+    # a short prompt: each view is a full-size clip rendered with multisampling
+    csv_path = export_finetune_set(go2, [parse_prompt("nod once quickly")], views=2, out_dir=tmp_path, seed=3)
     rows = list(csv.DictReader(csv_path.open()))
     assert [list(r) for r in rows] == [["video", "prompt"]] * 2
     for row in rows:
