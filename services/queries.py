@@ -108,7 +108,8 @@ class Stats:
     rejection_reasons: dict[str, dict[str, int]]
     distributions: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
     imported: int = 0  # motions that brought their video: in no generation row, entered at the next stage
-    # The tracking gate's decisions by the path each took (zero_shot, fine_tune, scratch): {path: {state: n}}
+    # The tracking gate's decisions by the path each took (zero_shot, fine_tune, scratch, infeasible):
+    # {path: {"accepted": n, "rejected": n}}
     tracking_paths: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
@@ -199,17 +200,16 @@ def stats(session: Session, batch_id: int | None = None) -> Stats:
 
 
 def _tracking_paths(session: Session, batch_id: int | None) -> dict[str, dict[str, int]]:
-    """How many tracking decisions took each path, accepted and rejected; "infeasible": refused by the pre-check
-    before any policy ran; "unrecorded": a decision from before paths were recorded."""
-    path, stop = StageRun.metrics["path"].as_string(), StageRun.metrics["stop"].as_string()
+    """How many tracking decisions took each path (the stage's ``path`` metric), accepted and rejected;
+    "unrecorded": a decision from before paths were recorded."""
+    path = StageRun.metrics["path"].as_string()
     decided = StageRun.state.in_((RunState.SUCCEEDED, RunState.REJECTED))
-    query = select(path, stop, StageRun.state, func.count()).where(StageRun.stage == MotionState.TRACKING, decided)
+    query = select(path, StageRun.state, func.count()).where(StageRun.stage == MotionState.TRACKING, decided)
     if batch_id is not None:
         query = query.where(StageRun.batch_id == batch_id)
     paths: dict[str, dict[str, int]] = defaultdict(lambda: dict.fromkeys(("accepted", "rejected"), 0))
-    for name, why, state, n in session.execute(query.group_by(path, stop, StageRun.state)).all():
-        name = name or ("infeasible" if why == "infeasible" else "unrecorded")
-        paths[name]["accepted" if state == RunState.SUCCEEDED else "rejected"] += n
+    for name, state, n in session.execute(query.group_by(path, StageRun.state)).all():
+        paths[name or "unrecorded"]["accepted" if state == RunState.SUCCEEDED else "rejected"] += n
     return dict(paths)
 
 

@@ -38,8 +38,9 @@ def seed_batch(db, artifacts, n: int = 20, seed: int = 0, name: str = "seeded") 
                 reason = None if passed else f"reprojection mean {mean:.1f} px, max {mx:.1f} px"
             elif stage == "tracking":
                 path = str(rng.choice(["zero_shot", "fine_tune", "scratch", "infeasible"], p=[0.3, 0.3, 0.3, 0.1]))
-                if path == "infeasible":  # refused by the pre-check: no policy, no path
-                    metrics, passed, reason = {"stop": "infeasible"}, False, "infeasible: a joint moves at 42 rad/s"
+                if path == "infeasible":  # refused by the pre-check: no policy ran
+                    metrics, passed = {"stop": "infeasible", "path": path}, False
+                    reason = "infeasible: a joint moves at 42 rad/s"
                 else:
                     metrics = {"mpjpe_deg": float(rng.gamma(3, 1.2)), "mbpe_mm": float(rng.gamma(4, 10)), "path": path}
                     passed = path == "zero_shot" or rng.random() > 0.2

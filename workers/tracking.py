@@ -65,9 +65,8 @@ class Track:
             motion = replace(motion, name=f"m{ctx.motion_id:08d}")
             feasible = check_reference(io_.robot, motion, ctx.gates.feasibility)
             if not feasible.passed:  # no policy can perform it: no GPU-second is spent on it
-                return StageResult(
-                    passed=False, metrics={**feasible.scores, "stop": "infeasible"}, reason=feasible.reason
-                )
+                metrics = {**feasible.scores, "stop": "infeasible", "path": "infeasible"}  # the path: the pre-check
+                return StageResult(passed=False, metrics=metrics, reason=feasible.reason)
             job = _Job(ctx, io_, motion)
             pack = job.settings.pack
             deadline = time.monotonic() + job.settings.pack_wait_s
