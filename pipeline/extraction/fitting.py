@@ -14,6 +14,9 @@ The result is resampled to the motion rate (50 Hz) and reports per-frame reproje
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import cv2
@@ -55,6 +58,15 @@ class FitSettings:
     swap_ratio: float = 0.5
     swap_min_px: float = 8.0
     output_fps: float = 50.0
+
+
+@dataclass(frozen=True)
+class ClipLandmarks:
+    """What the fit reads of one clip: detected pixels (T, K, 2), their confidences (T, K), the video's rate."""
+
+    keypoints: np.ndarray
+    confidence: np.ndarray
+    fps: float
 
 
 @dataclass
@@ -148,66 +160,103 @@ class KinematicFitter:
 
     # --- stage 2: everything at once -----------------------------------------------------------
     def fit(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera, fps: float) -> FitResult:
+        return self.fit_many([ClipLandmarks(keypoints, confidence, fps)], camera)[0]
+
+    def fit_many(self, clips: Sequence[ClipLandmarks], camera: Camera) -> list[FitResult]:
+        """Several clips filmed by one camera, fitted in one problem (padded to the longest): each clip's result
+        is its own fit's, but every step's work is shared, which a GPU needs to be more than launch-bound."""
         s = self.settings
         dev = self.device
-        keypoints = np.asarray(keypoints, dtype=np.float64)
-        confidence = np.where(np.asarray(confidence) >= s.min_confidence, np.asarray(confidence), 0.0)
-        frames = len(keypoints)
-        states = torch.as_tensor(self.robot.default_state(), device=dev).repeat(frames, 1)
-        states[1:, :7] = torch.as_tensor(self._initial_roots(keypoints, confidence, camera)[1:], device=dev)
-        target = torch.tensor(keypoints, device=dev)  # copies: mirrored detections get swapped back in place
-        weight = torch.tensor(confidence, device=dev)
-        none_planted = torch.zeros(frames, 4, dtype=torch.float64, device=dev)
-        states = minimise(self._problem(camera, target, weight, none_planted), states, s.iterations, s.tolerance)
+        lengths = [len(c.keypoints) for c in clips]
+        frames = max(lengths)
+        keypoints = [np.asarray(c.keypoints, dtype=np.float64) for c in clips]
+        confidences = [np.asarray(c.confidence, dtype=np.float64) for c in clips]
+        confidences = [np.where(c >= s.min_confidence, c, 0.0) for c in confidences]
+        with ThreadPoolExecutor(min(len(clips), os.cpu_count() or 1)) as pool:  # OpenCV lets go of the GIL
+            roots = list(pool.map(lambda k, c: self._initial_roots(k, c, camera), keypoints, confidences))
+        joints = self.robot.default_state()[7:]
+        start = [np.concatenate([r, np.tile(joints, (len(r), 1))], axis=1) for r in roots]
+        states = torch.as_tensor(_packed(start, frames, edge=True), device=dev)
+        # Copies, since mirrored detections get swapped back in place; padding frames are unseen.
+        target = torch.tensor(_packed(keypoints, frames, edge=True), device=dev)
+        weight = torch.tensor(_packed(confidences, frames), device=dev)
+        length = torch.as_tensor(lengths, device=dev)
+        none_planted = torch.zeros(len(clips), frames, 4, dtype=torch.float64, device=dev)
+        states = minimise(
+            self._problem(camera, target, weight, none_planted, length), states, s.iterations, s.tolerance
+        )
         with torch.no_grad():
             pixels, _ = camera.project(self.fk.landmarks(states))
-            swapped = self._unswap_mirrored(pixels, target, weight)
-            confidence = weight.cpu().numpy()
+            swapped = self._unswap_mirrored(pixels, target, weight).tolist()
             feet = self.fk.feet(states).cpu().numpy()
-        speed = np.linalg.norm(np.gradient(feet[..., :2], axis=0), axis=-1) * fps
-        planted_np = (feet[..., 2] - self.contact_z < s.contact_height) & (speed < s.contact_speed)
-        planted = torch.as_tensor(planted_np, dtype=torch.float64, device=dev)
-        states = minimise(self._problem(camera, target, weight, planted), states, s.contact_iterations, s.tolerance)
+        planted = [self._planted(f[:n], c.fps) for f, n, c in zip(feet, lengths, clips, strict=True)]
+        planted_t = torch.as_tensor(_packed(planted, frames), dtype=torch.float64, device=dev)
+        problem = self._problem(camera, target, weight, planted_t, length)
+        states = minimise(problem, states, s.contact_iterations, s.tolerance)
         with torch.no_grad():
             pixels, _ = camera.project(self.fk.landmarks(states))
             err = (pixels - target).norm(dim=-1)
             per_frame = ((err * weight).sum(-1) / weight.sum(-1).clamp_min(1e-9)).cpu().numpy()
+        weights, fitted = weight.cpu().numpy(), states.cpu().numpy()
+        return [
+            self._result(fitted[b, :n], per_frame[b, :n], weights[b, :n], planted[b], swapped[b], clips[b].fps)
+            for b, n in enumerate(lengths)
+        ]
+
+    def _planted(self, feet: np.ndarray, fps: float) -> np.ndarray:
+        """(T, 4): feet low and slow enough to be standing on the floor."""
+        s = self.settings
+        speed = np.linalg.norm(np.gradient(feet[..., :2], axis=0), axis=-1) * fps
+        return (feet[..., 2] - self.contact_z < s.contact_height) & (speed < s.contact_speed)
+
+    def _result(self, frame_states: np.ndarray, per_frame: np.ndarray, confidence: np.ndarray, planted: np.ndarray,
+                swapped: int, fps: float) -> FitResult:  # fmt: skip
         # A frame with fewer than 4 confident landmarks was not really seen: its error is unknown, not 0.
         unseen = (confidence > 0).sum(-1) < 4
-        per_frame[unseen] = np.inf
-        frame_states = states.cpu().numpy()
+        per_frame = np.where(unseen, np.inf, per_frame)
+        frame_states = frame_states.copy()
         frame_states[:, 3:7] /= np.linalg.norm(frame_states[:, 3:7], axis=1, keepdims=True)
         frame_states[:, 7:] = np.clip(frame_states[:, 7:], self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1])
-        video_motion = Motion(frame_states, fps, name="fit")
-        motion = resample(video_motion, s.output_fps)
+        motion = resample(Motion(frame_states, fps, name="fit"), self.settings.output_fps)
         return FitResult(
             motion,
             frame_states,
             per_frame,
             confidence,
-            planted_np,
+            planted,
             stats={
                 "mean_px": float(per_frame.mean()),
                 "max_px": float(per_frame.max()),
-                "planted_share": float(planted_np.mean()),
+                "planted_share": float(planted.mean()),
                 "unseen_frames": int(unseen.sum()),
-                "swapped_pairs": swapped,
+                "swapped_pairs": int(swapped),
             },
         )
 
-    def _problem(self, camera: Camera, target: torch.Tensor, weight: torch.Tensor, planted: torch.Tensor) -> Problem:
-        """The objective as least squares: confidence-weighted robust reprojection (Huber), joint limits, the
-        floor, feet found planted held at the stance height without sliding, and smooth accelerations of the
-        root and joints. Each weight is a share of a mean, so that a term means the same at any clip length."""
+    def _problem(
+        self, camera: Camera, target: torch.Tensor, weight: torch.Tensor, planted: torch.Tensor, length: torch.Tensor
+    ) -> Problem:
+        """The objective of packed clips (B, T, …; clip b's frames from ``length[b]`` on are padding) as least
+        squares: confidence-weighted robust reprojection (Huber), joint limits, the floor, feet found planted
+        held at the stance height without sliding, and smooth accelerations of the root and joints. Each weight
+        is a share of a mean over the clip's own frames, so that a term means the same at any clip length."""
         s = self.settings
-        frames = len(target)
+        frames = target.shape[1]
+        real = torch.arange(frames, device=target.device) < length[:, None]  # (B, T)
+        n = length.to(target.dtype)[:, None, None]
         lo = torch.as_tensor(self.robot.joint_limits[:, 0], device=target.device)
         hi = torch.as_tensor(self.robot.joint_limits[:, 1], device=target.device)
-        data_share = weight / weight.sum().clamp_min(1e-9)
-        limit, floor = (2 * s.limit_weight / frames) ** 0.5, (2 * s.floor_weight / frames) ** 0.5
-        height = (2 * s.contact_weight / planted.sum().clamp_min(1)) ** 0.5
-        both = planted[1:] * planted[:-1]
-        slide = (20 * s.contact_weight / both.sum().clamp_min(1)) ** 0.5 * both.repeat_interleave(2, dim=-1)
+        data_share = weight / weight.sum((1, 2), keepdim=True).clamp_min(1e-9)
+        limit, floor = (
+            (2 * s.limit_weight / n) ** 0.5 * real[..., None],
+            (2 * s.floor_weight / n) ** 0.5 * real[..., None],
+        )
+        height = (2 * s.contact_weight / planted.sum((1, 2), keepdim=True).clamp_min(1)) ** 0.5
+        both = planted[:, 1:] * planted[:, :-1]
+        slide = (20 * s.contact_weight / both.sum((1, 2), keepdim=True).clamp_min(1)) ** 0.5 * both.repeat_interleave(
+            2, dim=-1
+        )
+        accel_weight = s.smooth_weight / (n[..., 0] - 2).clamp_min(1) * real[:, 2:]  # (B, T-2): triples in the clip
 
         def terms(states: torch.Tensor):
             poses = self.fk(states)  # one FK pass serves landmarks and feet
@@ -235,34 +284,43 @@ class KinematicFitter:
             return torch.cat([diff.flatten(-2), other], dim=-1), feet
 
         def reweight(residuals: torch.Tensor) -> torch.Tensor:
-            diff = residuals[:, : 2 * target.shape[1]].unflatten(-1, (-1, 2))
+            diff = residuals[..., : 2 * target.shape[2]].unflatten(-1, (-1, 2))
             data = (robust(diff)[1] * data_share).sqrt().repeat_interleave(2, dim=-1)
-            return torch.cat([data, torch.ones_like(residuals[:, data.shape[1] :])], dim=-1)
+            return torch.cat([data, torch.ones_like(residuals[..., data.shape[-1] :])], dim=-1)
 
         def cost(states: torch.Tensor) -> torch.Tensor:
             diff, other, feet = terms(states)
-            accel = states[2:] - 2 * states[1:-1] + states[:-2]
+            accel = states[:, 2:] - 2 * states[:, 1:-1] + states[:, :-2]
             return (
-                (robust(diff)[0] * data_share).sum()
-                + 0.5 * (other**2).sum()
-                + 0.5 * ((slide * (feet[1:] - feet[:-1])) ** 2).sum()
-                + s.smooth_weight * (accel**2).sum() / max(frames - 2, 1)
+                (robust(diff)[0] * data_share).sum((1, 2))
+                + 0.5 * (other**2).sum((1, 2))
+                + 0.5 * ((slide * (feet[:, 1:] - feet[:, :-1])) ** 2).sum((1, 2))
+                + (accel_weight[..., None] * accel**2).sum((1, 2))
             )
 
-        return Problem(frame, reweight, slide, 2 * s.smooth_weight / max(frames - 2, 1), cost)
+        free = real.clone()
+        free[:, 0] = False  # frame 0 is anchored to the standing pose
+        return Problem(frame, reweight, slide, 2 * accel_weight, cost, free)
 
-    def _unswap_mirrored(self, pixels: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> int:
-        """Swap back, in place, the (frame, left/right pair) detections that the fitted ``pixels``
-        explain far better swapped; a landmark's confidence goes with it. Returns how many."""
+    def _unswap_mirrored(self, pixels: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """Swap back, in place, the (clip, frame, left/right pair) detections that the fitted ``pixels``
+        explain far better swapped; a landmark's confidence goes with it. Returns how many in each clip (B,)."""
         if not self.mirror_pairs:
-            return 0
+            return torch.zeros(len(target), dtype=torch.long)
         s = self.settings
         a, b = (torch.as_tensor(i, device=target.device) for i in zip(*self.mirror_pairs, strict=True))
-        ka, kb, wa, wb = target[:, a], target[:, b], weight[:, a], weight[:, b]
-        pa, pb = pixels[:, a], pixels[:, b]
+        ka, kb, wa, wb = target[..., a, :], target[..., b, :], weight[..., a], weight[..., b]
+        pa, pb = pixels[..., a, :], pixels[..., b, :]
         keep = wa * (pa - ka).norm(dim=-1) + wb * (pb - kb).norm(dim=-1)
         cross = wb * (pa - kb).norm(dim=-1) + wa * (pb - ka).norm(dim=-1)
-        swap = (cross < s.swap_ratio * keep) & (keep > s.swap_min_px * (wa + wb))  # (T, pairs)
-        target[:, a], target[:, b] = torch.where(swap[..., None], kb, ka), torch.where(swap[..., None], ka, kb)
-        weight[:, a], weight[:, b] = torch.where(swap, wb, wa), torch.where(swap, wa, wb)
-        return int(swap.sum())
+        swap = (cross < s.swap_ratio * keep) & (keep > s.swap_min_px * (wa + wb))  # (B, T, pairs)
+        target[..., a, :] = torch.where(swap[..., None], kb, ka)
+        target[..., b, :] = torch.where(swap[..., None], ka, kb)
+        weight[..., a], weight[..., b] = torch.where(swap, wb, wa), torch.where(swap, wa, wb)
+        return swap.sum((1, 2)).cpu()
+
+
+def _packed(arrays: Sequence[np.ndarray], frames: int, edge: bool = False) -> np.ndarray:
+    """Per-clip arrays (T_b, …) stacked as (B, frames, …): padded with each clip's last frame, or with zeros."""
+    pad = lambda a: ((0, frames - len(a)),) + ((0, 0),) * (a.ndim - 1)  # noqa: E731
+    return np.stack([np.pad(a, pad(a), mode="edge" if edge else "constant") for a in arrays])

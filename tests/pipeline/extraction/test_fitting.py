@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pipeline import rotations as rot
-from pipeline.extraction.fitting import FitSettings, KinematicFitter
+from pipeline.extraction.fitting import ClipLandmarks, FitSettings, KinematicFitter
 from pipeline.generation.choreography import Choreographer
 from pipeline.motion.resample import resample
 from pipeline.prompts.proposal import parse_prompt
@@ -88,3 +88,23 @@ def test_left_and_right_legs_the_detector_swapped_are_swapped_back(go2, clip):
     mpjpe_detected, _, _ = _errors(as_detected.frame_states, truth.states)
     assert mpjpe_fixed < 3.0 and mpjpe_fixed < mpjpe_detected, (mpjpe_fixed, mpjpe_detected)
     assert fixed.max_px < as_detected.max_px / 2  # swapped back, the detections agree with the fit
+
+
+def test_clips_packed_in_one_fit_each_get_their_own_fit(go2, clip):
+    """Clips of different lengths and rates fitted together (the GPU's way) give what each gives alone: the
+    shorter clip's padding changes nothing, and a clip that converges first stops where it would alone."""
+    _, pixels = clip
+    rng = np.random.default_rng(3)
+    noisy = pixels + rng.normal(scale=1.0, size=pixels.shape)
+    confidence = np.ones(pixels.shape[:2])
+    short = noisy[:60] + rng.normal(scale=2.0, size=noisy[:60].shape)
+    fitter = KinematicFitter(go2)
+    clips = [ClipLandmarks(noisy, confidence, 24.0), ClipLandmarks(short, confidence[:60], 30.0)]
+    packed = fitter.fit_many(clips, go2.canonical_camera)
+    for clip_landmarks, together in zip(clips, packed, strict=True):
+        alone = fitter.fit(clip_landmarks.keypoints, clip_landmarks.confidence, go2.canonical_camera,
+                           clip_landmarks.fps)  # fmt: skip
+        assert together.frame_states.shape == alone.frame_states.shape
+        np.testing.assert_allclose(together.frame_states, alone.frame_states, atol=1e-6)
+        np.testing.assert_allclose(together.reprojection_px, alone.reprojection_px, atol=1e-6)
+        assert together.motion.fps == 50.0 and together.stats == pytest.approx(alone.stats, abs=1e-6)
