@@ -6,11 +6,12 @@ MPJPE < 5°, root position < 3 cm):
   canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
 
     .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
-        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N]
+        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N] [--pack N]
         [--keep DIR | --clips-from DIR]
 
 ``--keep`` films the clips into a folder that ``--clips-from`` extracts later, on another machine (a GPU host
-without a renderer). Seconds are detection and fit, also given apart.
+without a renderer). Seconds are detection and fit, also given apart; with ``--pack`` a clip's fit seconds are its
+share of its pack's.
 
 Both sets are rendered in the chosen look of the built-in Go2 (its meshes by default). ``swapped`` is the share of
 frames in view where a left/right leg pair came out exchanged. The variants are the robustness rows: the same clips
@@ -37,7 +38,7 @@ from shared_data import MOCAP  # bench/shared_data.py, beside this script
 
 import pipeline  # noqa: F401
 from pipeline import rotations as rot
-from pipeline.extraction.extract import ExtractionSettings, extract
+from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, fit_detections
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
@@ -163,6 +164,7 @@ def main() -> None:
     parser.add_argument(
         "--detect-batch", type=int, default=ExtractionSettings.detect_batch, help="frames through the model at once"
     )
+    parser.add_argument("--pack", type=int, default=1, help="clips fitted together in one problem (the GPU's way)")
     parser.add_argument("--keep", type=Path, help="film the clips into this folder (with clips.json) and keep them")
     parser.add_argument("--clips-from", type=Path, help="extract the clips a --keep run filmed instead of filming")
     args = parser.parse_args()
@@ -178,9 +180,8 @@ def main() -> None:
     settings = FitSettings()
     rows = []
 
-    def measure(name: str, video: Path, meta: VideoMeta, truth: Motion, skip: int) -> dict:
-        """Extract one clip and compare it with its truth over the frames in view after the first `skip`."""
-        result = extract(robot, detector, video, meta, settings, args.device, args.detect_batch)
+    def measure(name: str, result: Extraction, truth: Motion, skip: int) -> dict:
+        """Compare one clip's extraction with its truth over the frames in view after the first `skip`."""
         seconds = result.seconds["detect"] + result.seconds["fit"]
         seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
         px = result.fit.reprojection_px[seen]
@@ -207,10 +208,18 @@ def main() -> None:
     else:
         folder = args.clips_from
         clips = json.loads((folder / "clips.json").read_text())
+    detections = []
     for clip in clips:
         made = folder / clip["dir"]
-        (truth,) = read_motions(made / "truth.npz")
-        rows.append(measure(clip["name"], made / "video.mp4", VideoMeta.read(made / "video.json"), truth, clip["skip"]))
+        detections.append(
+            detect(robot, detector, made / "video.mp4", VideoMeta.read(made / "video.json"), args.detect_batch)
+        )
+    # Clips fitted --pack at a time, as the extraction actor packs the clips that arrive together.
+    extractions = [e for i in range(0, len(detections), args.pack)
+                   for e in fit_detections(robot, detections[i : i + args.pack], settings, args.device)]  # fmt: skip
+    for clip, extraction in zip(clips, extractions, strict=True):
+        (truth,) = read_motions(folder / clip["dir"] / "truth.npz")
+        rows.append(measure(clip["name"], extraction, truth, clip["skip"]))
     keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
     print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:
@@ -220,10 +229,10 @@ def main() -> None:
     per240 = 240 * sum(r["seconds"] for r in rows) / sum(r["frames"] for r in rows)
     print(f"{'overall (mean of clips)':52s} {'':12s} " + " ".join(f"{overall[k]:12.2f}" for k in keys))
     frames = sum(r["frames"] for r in rows)
-    detect, fit = (240 * sum(r[k] for r in rows) / frames for k in ("detect_s", "fit_s"))
+    detect_s, fit_s = (240 * sum(r[k] for r in rows) / frames for k in ("detect_s", "fit_s"))
     print(
         f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f} "
-        f"(detect {detect:.1f}, fit {fit:.1f}; detect batch {args.detect_batch})"
+        f"(detect {detect_s:.1f}, fit {fit_s:.1f}; detect batch {args.detect_batch}, fit packs of {args.pack})"
     )
     if args.json:
         args.json.write_text(

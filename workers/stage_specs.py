@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import replace
 
 from pipeline.alignment.gate import AlignmentSettings
-from pipeline.extraction.extract import ExtractionSettings
+from pipeline.extraction.extract import GPU_PACK, ExtractionSettings
 from pipeline.gates.geometric import Plausibility
 from pipeline.gates.screening import ScreeningSettings
 from pipeline.gates.semantic import SemanticSettings
@@ -32,6 +32,7 @@ PRODUCT_STAGES: tuple[StageSpec, ...] = (
     StageSpec(
         "extracting", stages.Extract, ExtractionSettings,
         needs=frozenset({A.VIDEO, A.VIDEO_META}), makes=frozenset({A.MOTION, A.FIT}), num_cpus=0.25,
+        max_concurrency=GPU_PACK,  # enough tries in the actor to fill a pack; its packer runs one pack at a time
     ),
     StageSpec(
         "semantic_gate", stages.SemanticGate, SemanticSettings,

@@ -9,6 +9,8 @@ that the dispatcher retries the try and finally fails only this motion.
 from __future__ import annotations
 
 import functools
+import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,7 @@ from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.recogniser import Recogniser, RecogniserError
 from pipeline.devices import resolve_device
+from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, fit_detections
 from pipeline.extraction.fit_file import FitFileError, FitRecord, load_fit, save_fit
 from pipeline.gates.geometric import geometric_gate
 from pipeline.gates.screening import (
@@ -38,6 +41,7 @@ from pipeline.motion.formats.native import read_native, write_native
 from pipeline.motion.motion import MotionError
 from workers.artifacts import ArtifactError
 from workers.contract import Artifact, StageContext, StageResult
+from workers.packing import Packer
 from workers.stage_io import StageIO
 
 
@@ -108,11 +112,21 @@ def screen(ctx: StageContext) -> StageResult:
         return StageResult(passed=decision.passed, metrics=decision.scores, reason=decision.reason or None)
 
 
+@dataclass
+class _Clip:
+    ctx: StageContext
+    io: StageIO
+    video: Path
+    meta: VideoMeta
+
+
 class Extract:
-    """Video → Motion at 50 Hz + per-frame reprojection error; the keypoint model loads once per actor."""
+    """Video → Motion at 50 Hz + per-frame reprojection error; the keypoint model loads once per actor. Clips
+    that arrive together are fitted in one problem (``ExtractionSettings.pack``; on a GPU by default)."""
 
     def __init__(self) -> None:
         self.detectors: dict[tuple[str, str], Any] = {}
+        self.packer: Packer[_Clip, StageResult] = Packer(self._extract)
 
     def _detector(self, ctx: StageContext, device: str):
         from pipeline.extraction.keypoints import KeypointDetector
@@ -123,25 +137,49 @@ class Extract:
         return self.detectors[key]
 
     def __call__(self, ctx: StageContext) -> StageResult:
-        from pipeline.extraction.extract import ExtractionSettings, extract
-
         s: ExtractionSettings = ctx.settings
         device = resolve_device(s.device)
         with StageIO(ctx) as io_:
             try:
                 video, meta_path = io_.fetch(Artifact.VIDEO), io_.fetch(Artifact.VIDEO_META)
                 meta = VideoMeta.read(meta_path)
-                result = extract(io_.robot, self._detector(ctx, device), video, meta, s.fit, device, s.detect_batch)
             except (ArtifactError, VideoError) as exc:
                 return StageResult(passed=False, reason=str(exc))
-            motion_path = io_.out("motion.npz")
-            motion = result.fit.motion.with_meta(prompt=ctx.proposal.text)
-            write_native(motion, motion_path, io_.robot.description.joints)
-            fit_path = io_.out("fit.npz")
-            save_fit(FitRecord.of(result), fit_path)
-            io_.publish(Artifact.MOTION, motion_path)
-            io_.publish(Artifact.FIT, fit_path)
-            return StageResult(outputs=io_.outputs, metrics={**result.fit.stats, "device": device})
+            key = (s, device, ctx.robot, json.dumps(meta.camera, sort_keys=True))  # a pack: one fit, one camera
+            return self.packer.submit(_Clip(ctx, io_, video, meta), key, s.pack_size(device), s.pack_wait_s)
+
+    def _extract(self, clips: list[_Clip]) -> list[StageResult]:
+        """A pack of clips: each read and detected in turn (one clip's frames in memory at a time), then all
+        fitted together. A clip that cannot be read is rejected alone."""
+        s: ExtractionSettings = clips[0].ctx.settings
+        device = resolve_device(s.device)
+        robot = clips[0].io.robot
+        detector = self._detector(clips[0].ctx, device)
+        results: dict[int, StageResult] = {}
+        detections = {}
+        for i, clip in enumerate(clips):
+            try:
+                detections[i] = detect(robot, detector, clip.video, clip.meta, s.detect_batch)
+            except VideoError as exc:
+                results[i] = StageResult(passed=False, reason=str(exc))
+        if detections:
+            fitted = fit_detections(robot, list(detections.values()), s.fit, device)
+            for i, extraction in zip(detections, fitted, strict=True):
+                results[i] = self._publish(clips[i], extraction, len(detections), device)
+        return [results[i] for i in range(len(clips))]
+
+    @staticmethod
+    def _publish(clip: _Clip, extraction: Extraction, packed: int, device: str) -> StageResult:
+        io_ = clip.io
+        motion_path = io_.out("motion.npz")
+        write_native(
+            extraction.fit.motion.with_meta(prompt=clip.ctx.proposal.text), motion_path, io_.robot.description.joints
+        )
+        fit_path = io_.out("fit.npz")
+        save_fit(FitRecord.of(extraction), fit_path)
+        io_.publish(Artifact.MOTION, motion_path)
+        io_.publish(Artifact.FIT, fit_path)
+        return StageResult(outputs=io_.outputs, metrics={**extraction.fit.stats, "device": device, "packed": packed})
 
 
 class SemanticGate:

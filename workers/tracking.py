@@ -1,16 +1,13 @@
 """The tracking gate as a GPU actor that packs several motions into one simulator.
 
-Ray runs up to ``max_concurrency`` tries in one actor at once (threads). Tries that arrive within
-``pack_wait_s`` of each other are trained together — one TrackingTrainer, one policy per motion,
-sharing the device — so many short motions do not each pay for a whole GPU process. One batch trains
-at a time per actor; the others wait their turn. With the universal tracker (``TrackingSettings.tracker``)
-each policy starts from its weights: a motion it tracks as it is is accepted without training.
+Tries that arrive together (``TrackingSettings.pack``, ``pack_wait_s``; ``workers.packing``) are trained
+together — one TrackingTrainer, one policy per motion, sharing the device — so many short motions do not each
+pay for a whole GPU process. With the universal tracker (``TrackingSettings.tracker``) each policy starts from
+its weights: a motion it tracks as it is is accepted without training.
 """
 
 from __future__ import annotations
 
-import threading
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -22,6 +19,7 @@ from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingResult, TrackingTrainer
 from pipeline.tracking.universal_weights import starting_weights
 from workers.contract import Artifact, StageContext, StageResult
+from workers.packing import Packer
 from workers.stage_io import StageIO
 
 # What a packed run publishes per motion, by the file name the trainer writes.
@@ -37,26 +35,21 @@ class _Job:
     ctx: StageContext
     io: StageIO
     motion: Any
-    done: bool = False
-    result: StageResult | None = None
-    error: BaseException | None = None
 
     @property
     def settings(self) -> TrackingSettings:
         return self.ctx.settings
 
-    def packs_with(self, other: _Job) -> bool:
+    @property
+    def pack_key(self) -> tuple:
         """Tries trained together share every setting, the gate's criteria, the robot and the seed."""
-        a, b = self.ctx, other.ctx
-        return (a.settings, a.gates.tracking, a.robot, a.seed) == (b.settings, b.gates.tracking, b.robot, b.seed)
+        c = self.ctx
+        return (c.settings, c.gates.tracking, c.robot, c.seed)
 
 
 class Track:
     def __init__(self) -> None:
-        self.cv = threading.Condition()
-        self.queue: list[_Job] = []
-        self.training = False
-        self.batches = 0  # packed runs so far (a figure for tests and logs)
+        self.packer: Packer[_Job, StageResult] = Packer(self._train)
 
     def __call__(self, ctx: StageContext) -> StageResult:
         io_ = StageIO(ctx)
@@ -68,40 +61,11 @@ class Track:
                 metrics = {**feasible.scores, "stop": "infeasible", "path": "infeasible"}  # the path: the pre-check
                 return StageResult(passed=False, metrics=metrics, reason=feasible.reason)
             job = _Job(ctx, io_, motion)
-            pack = job.settings.pack
-            deadline = time.monotonic() + job.settings.pack_wait_s
-            with self.cv:
-                self.queue.append(job)
-                self.cv.notify_all()
-            while True:
-                with self.cv:
-                    while not job.done and (self.training or (len(self.queue) < pack and time.monotonic() < deadline)):
-                        self.cv.wait(timeout=0.05)
-                    if job.done:
-                        break
-                    batch = [j for j in self.queue if j.packs_with(job)][:pack]
-                    for j in batch:
-                        self.queue.remove(j)
-                    self.training = True
-                try:
-                    self._train(batch)
-                except BaseException as exc:  # every try of the batch learns what went wrong
-                    for j in batch:
-                        j.error = exc
-                finally:
-                    with self.cv:
-                        self.training = False
-                        for j in batch:
-                            j.done = True
-                        self.cv.notify_all()
-            if job.error is not None:
-                raise job.error
-            assert job.result is not None
-            return job.result
+            return self.packer.submit(job, job.pack_key, job.settings.pack, job.settings.pack_wait_s)
         finally:
             io_.__exit__(None, None, None)
 
-    def _train(self, batch: list[_Job]) -> None:
+    def _train(self, batch: list[_Job]) -> list[StageResult]:
         s = batch[0].settings
         device = resolve_device(s.device)
         robot = batch[0].io.robot
@@ -112,9 +76,7 @@ class Track:
             robot, motions, s.env, s.train, device, log_dir, first.seed, first.gates.tracking, starting_weights(s)
         )
         results = trainer.train()
-        self.batches += 1
-        for job, result in zip(batch, results, strict=True):
-            job.result = self._publish(job, result, packed=len(batch), device=device)
+        return [self._publish(job, result, len(batch), device) for job, result in zip(batch, results, strict=True)]
 
     @staticmethod
     def _publish(job: _Job, result: TrackingResult, packed: int, device: str) -> StageResult:

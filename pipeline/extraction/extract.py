@@ -11,11 +11,15 @@ import torch
 from pydantic import ConfigDict
 
 from pipeline.devices import check_device
-from pipeline.extraction.fitting import FitResult, FitSettings, KinematicFitter
+from pipeline.extraction.fitting import ClipLandmarks, FitResult, FitSettings, KinematicFitter
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.video_io import VideoMeta, read_clip
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
+
+# Clips fitted together on a GPU (``ExtractionSettings.pack``): every step of the fit is launch-bound for one
+# clip there. On the CPU packing gains nothing (the fit is compute-bound, bench/README.md), so clips go alone.
+GPU_PACK = 16
 
 
 @dataclass(frozen=True)
@@ -32,11 +36,31 @@ class ExtractionSettings:
     # before, one forward a frame; more: three batched passes, which a GPU needs. 1 by default: batches of 16 lost
     # the robot on a gate-benchmark clip that one crop a frame follows (bench/README.md, "Batched detection").
     detect_batch: int = 1
+    # Clips of one actor fitted in one problem (workers.packing): None is GPU_PACK on a GPU and 1 on the CPU.
+    # A clip waits up to pack_wait_s for others to fill its pack.
+    pack: int | None = None
+    pack_wait_s: float = 1.0
 
     def __post_init__(self) -> None:
         check_device(self.device)
         if self.detect_batch < 1:
             raise ValueError("detect_batch must be at least 1")
+        if (self.pack is not None and self.pack < 1) or self.pack_wait_s < 0:
+            raise ValueError("pack must be at least 1 and pack_wait_s at least 0")
+
+    def pack_size(self, device: str) -> int:
+        if self.pack is not None:
+            return self.pack
+        return GPU_PACK if device.startswith("cuda") else 1
+
+
+@dataclass
+class Detection:
+    """A clip's landmarks as the keypoint model found them."""
+
+    landmarks: ClipLandmarks
+    meta: VideoMeta
+    seconds: dict[str, float]  # wall time of reading and detecting
 
 
 @dataclass
@@ -45,6 +69,44 @@ class Extraction:
     keypoints: np.ndarray  # (T, K, 2) detected pixels
     meta: VideoMeta
     seconds: dict[str, float] = field(default_factory=dict)  # wall time of each step: read, detect, fit
+
+
+def detect(
+    robot: Robot,
+    detector: KeypointDetector,
+    video: Path,
+    meta: VideoMeta,
+    detect_batch: int = ExtractionSettings.detect_batch,
+) -> Detection:
+    started = time.perf_counter()
+    frames = read_clip(video, meta)
+    read_at = time.perf_counter()
+    if detector.landmarks != list(robot.description.landmark_names):
+        raise ValueError("the keypoint model was trained for another landmark set")
+    fk = ForwardKinematics(robot, dtype=torch.float64)
+    first = meta.camera_model().project_np(fk.landmarks(torch.as_tensor(robot.default_state())).numpy())  # standing
+    keypoints, confidence = detector.track(frames, first, batch=detect_batch)
+    seconds = {"read": read_at - started, "detect": time.perf_counter() - read_at}
+    return Detection(ClipLandmarks(np.asarray(keypoints), confidence, meta.fps), meta, seconds)
+
+
+def fit_detections(
+    robot: Robot, detections: list[Detection], settings: FitSettings | None = None, device: str = "cpu"
+) -> list[Extraction]:
+    """The robot fitted to clips filmed by one camera, all in one problem; each clip's ``fit`` seconds are its
+    share of the packed fit's."""
+    camera = detections[0].meta.camera
+    if any(d.meta.camera != camera for d in detections):
+        raise ValueError("clips fitted together must be filmed by one camera")
+    started = time.perf_counter()
+    fits = KinematicFitter(robot, settings, device).fit_many(
+        [d.landmarks for d in detections], detections[0].meta.camera_model()
+    )
+    share = (time.perf_counter() - started) / len(detections)
+    return [
+        Extraction(fit, d.landmarks.keypoints, d.meta, {**d.seconds, "fit": share})
+        for d, fit in zip(detections, fits, strict=True)
+    ]
 
 
 def extract(
@@ -56,17 +118,5 @@ def extract(
     device: str = "cpu",
     detect_batch: int = ExtractionSettings.detect_batch,
 ) -> Extraction:
-    started = time.perf_counter()
-    frames = read_clip(video, meta)
-    read_at = time.perf_counter()
-    fps = meta.fps
-    if detector.landmarks != list(robot.description.landmark_names):
-        raise ValueError("the keypoint model was trained for another landmark set")
-    camera = meta.camera_model()
-    fk = ForwardKinematics(robot, dtype=torch.float64)
-    first = camera.project_np(fk.landmarks(torch.as_tensor(robot.default_state())).numpy())  # frame 0: standing
-    keypoints, confidence = detector.track(frames, first, batch=detect_batch)
-    detected_at = time.perf_counter()
-    fit = KinematicFitter(robot, settings, device).fit(keypoints, confidence, camera, fps)
-    seconds = {"read": read_at - started, "detect": detected_at - read_at, "fit": time.perf_counter() - detected_at}
-    return Extraction(fit, np.asarray(keypoints), meta, seconds)
+    """One clip: detect, then fit."""
+    return fit_detections(robot, [detect(robot, detector, video, meta, detect_batch)], settings, device)[0]

@@ -37,6 +37,39 @@ def test_a_corrupt_video_is_rejected_by_screening_and_extraction(context, store,
     assert not extracted.passed and "unreadable video" in extracted.reason
 
 
+def test_clips_that_arrive_together_are_fitted_in_one_pack_and_a_broken_one_alone_is_rejected(
+    context, store, go2, tmp_path
+):
+    from pipeline.generation.backend import film
+    from pipeline.generation.video_io import VideoMeta
+    from pipeline.motion import Motion
+
+    camera = go2.canonical_camera.scaled(0.25)
+    inputs = {}
+    for i, frames in ((1, 12), (2, 18)):
+        states = np.repeat(go2.default_state()[None], frames, axis=0)
+        made = film(go2, Motion(states, 24.0), camera, tmp_path / f"clip{i}")
+        inputs[i] = {
+            "video": store.put_file(f"m{i:08d}/generating/1/video.mp4", str(made.video)),
+            "video_meta": store.put_file(f"m{i:08d}/generating/1/video.json", str(made.meta_path)),
+        }
+    meta = VideoMeta.filmed(camera, 24.0, 12, seed=0, prompt={"text": "x"}, generator="sim", robot="go2")
+    inputs[3] = {
+        "video": store.put_bytes("m00000003/generating/1/video.mp4", b"\x00\x00\x00\x18ftypmp42 truncated"),
+        "video_meta": store.put_bytes("m00000003/generating/1/video.json", json.dumps(meta.__dict__).encode()),
+    }
+    extract = stages.Extract()
+    fit = {"iterations": 5, "contact_iterations": 2}
+    contexts = [context("extracting", i, inputs[i], fit=fit, device="cpu", pack=3, pack_wait_s=60.0) for i in inputs]
+    results = _concurrently(extract, contexts)
+    assert extract.packer.packs == 1  # one pack: the three tries waited for each other
+    assert not results[3].passed and "unreadable video" in results[3].reason
+    for i in (1, 2):
+        assert results[i].passed and results[i].metrics["packed"] == 2, results[i].reason
+        assert results[i].outputs["fit"] == f"m{i:08d}/extracting/1/fit.npz"
+    assert stages.Extract()(contexts[0]).metrics["packed"] == 1  # alone, it does not wait for a full pack
+
+
 def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, go2):
     states = np.repeat(go2.default_state()[None], 24, axis=0)
     err = np.full(24, 6.0)
@@ -53,9 +86,10 @@ def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, g
 TINY_TRACKING = {"env": {"envs_per_motion": 2}, "train": {"max_iterations": 1, "eval_interval": 1}, "device": "cpu"}
 
 
-def _track_concurrently(track: Track, contexts) -> dict[int, object]:
+def _concurrently(stage, contexts) -> dict[int, object]:
+    """Each context's try run by ``stage`` in its own thread, as Ray runs an actor's concurrent tries."""
     results: dict[int, object] = {}
-    threads = [threading.Thread(target=lambda c=c: results.__setitem__(c.motion_id, track(c))) for c in contexts]
+    threads = [threading.Thread(target=lambda c=c: results.__setitem__(c.motion_id, stage(c))) for c in contexts]
     for t in threads:
         t.start()
     for t in threads:
@@ -69,8 +103,8 @@ def test_tries_of_batches_with_different_seeds_are_never_packed_together(context
         context("tracking", i, {"motion": motion_key(i)}, seed=i, pack=2, pack_wait_s=5.0, **TINY_TRACKING)
         for i in (1, 2)
     ]
-    results = _track_concurrently(track, contexts)
-    assert track.batches == 2 and all(r.metrics["packed"] == 1 for r in results.values())
+    results = _concurrently(track, contexts)
+    assert track.packer.packs == 2 and all(r.metrics["packed"] == 1 for r in results.values())
 
 
 def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
@@ -78,8 +112,8 @@ def test_concurrent_tries_are_packed_into_one_simulator(context, motion_key):
     contexts = [
         context("tracking", i, {"motion": motion_key(i)}, pack=2, pack_wait_s=30.0, **TINY_TRACKING) for i in (1, 2)
     ]
-    results = _track_concurrently(track, contexts)
-    assert track.batches == 1 and set(results) == {1, 2}
+    results = _concurrently(track, contexts)
+    assert track.packer.packs == 1 and set(results) == {1, 2}
     for motion_id, result in results.items():
         assert result.passed and result.metrics["packed"] == 2 and result.metrics["accepted"]  # standing: trackable
         assert result.metrics["stop"] == "accepted" and result.metrics["success_share"] >= 0.9
@@ -117,7 +151,7 @@ def test_an_infeasible_reference_is_rejected_before_any_training(context, store,
     track = Track()
     result = track(context("tracking", 1, {"motion": key}, **TINY_TRACKING))
     assert not result.passed and "skating" in result.reason and result.metrics["stop"] == "infeasible"
-    assert track.batches == 0 and not result.outputs  # no simulator was built, no policy published
+    assert track.packer.packs == 0 and not result.outputs  # no simulator was built, no policy published
 
 
 def test_stage_resources_are_typed_deployment_settings():
