@@ -6,7 +6,7 @@ MPJPE < 5°, root position < 3 cm):
   canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
 
     .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
-        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N] [--pack N]
+        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N] [--pack N] [--bfloat16]
         [--keep DIR | --clips-from DIR]
 
 ``--keep`` films the clips into a folder that ``--clips-from`` extracts later, on another machine (a GPU host
@@ -164,6 +164,7 @@ def main() -> None:
     parser.add_argument(
         "--detect-batch", type=int, default=ExtractionSettings.detect_batch, help="frames through the model at once"
     )
+    parser.add_argument("--bfloat16", action="store_true", help="the keypoint model in bfloat16")
     parser.add_argument("--pack", type=int, default=1, help="clips fitted together in one problem (the GPU's way)")
     parser.add_argument("--keep", type=Path, help="film the clips into this folder (with clips.json) and keep them")
     parser.add_argument("--clips-from", type=Path, help="extract the clips a --keep run filmed instead of filming")
@@ -176,7 +177,8 @@ def main() -> None:
     )
     robot = load_robot("go2", appearance=args.look)
     print(f"look: {robot.description.appearance}, variant: {args.variant}")
-    detector = KeypointDetector(args.model, device=args.device)
+    detector = KeypointDetector(args.model, device=args.device, bfloat16=args.bfloat16)
+    print(f"keypoint model in {'bfloat16' if detector.bfloat16 else 'float32'}")
     settings = FitSettings()
     rows = []
 

@@ -44,8 +44,8 @@ case "$1" in
     # full-width model trained STEPS (default 12,000) at batch 64, resumable: STATE (default
     # .gpu_state/keypoints_latest.pt, carried) comes in as latest.pt, and checkpoints go back under
     # $OUT/keypoint_model. The data are made again on each call (the same for the same seed). Then the new model
-    # extracts the clips at CLIPS (default .gpu_clips, from `bench/extraction.py --keep`), one crop a frame and 16;
-    # where no clips are carried, the model comes back untried (its accuracy rows can be made on any machine).
+    # extracts the clips at CLIPS (default .gpu_clips, from `bench/extraction.py --keep`); where no clips are carried,
+    # the model comes back untried (its accuracy rows can be made on any machine).
     count=${2:-16000}; steps=${3:-12000}; state=${4:-.gpu_state/keypoints_latest.pt}; clips=${5:-.gpu_clips}
     mkdir -p "$out/keypoint_model"; [ -f "$state" ] && cp "$state" "$out/keypoint_model/latest.pt"
     python3 - "$count" "$steps" "$out" <<'PY' 2>&1 | grep -v "^WARNING" | tee "$out/keypoints.log"
@@ -69,9 +69,15 @@ report = lambda step, total, loss: step % 500 == 0 and print(f"step {step} loss 
 final = train(dataset, out / "keypoint_model", TrainSettings(steps=steps, batch=64, device="cuda"), progress=report)
 print(f"train s {time.time() - t:.0f} -> {final}", flush=True)
 PY
-    [ -f "$clips/clips.json" ] && for batch in 16 1; do
-      python3 bench/extraction.py --model "$out/keypoint_model/keypoints.pt" --clips-from "$clips" --device cuda \
-        --detect-batch $batch --json "$out/extraction_b$batch.json" 2>&1 | tee "$out/extraction_b$batch.log"
+    # The GPU's way (batches of 16 crops, every clip in one fit), one crop a frame and one clip a fit, and the
+    # first again with the model in bfloat16; the shipped model stands in where training did not finish. Each
+    # within what is left of a call (UNTIL, seconds since the start).
+    model="$out/keypoint_model/keypoints.pt"; [ -f "$model" ] || model=pipeline/extraction/weights/go2_keypoints.pt
+    [ -f "$clips/clips.json" ] && for way in "16 16" "1 1" "16 16 --bfloat16"; do
+      set -- $way; left=$(( ${UNTIL:-100000} - SECONDS )); [ "$left" -gt 20 ] || break
+      name="extraction_b$1_p$2${3:+_bf16}"
+      timeout "$left" python3 bench/extraction.py --model "$model" --clips-from "$clips" --device cuda \
+        --detect-batch "$1" --pack "$2" ${3:-} --json "$out/$name.json" 2>&1 | tee "$out/$name.log"
     done ;;
   universal)
     # The universal tracker (#23, README "Tracking"): MINUTES (default 7) of the recipe's run, its corpus

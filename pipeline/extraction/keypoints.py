@@ -241,7 +241,11 @@ def save_checkpoint(
 
 # --- inference -----------------------------------------------------------------------------------
 class KeypointDetector:
-    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+    """The keypoint model at inference. ``bfloat16`` runs its convolutions in bfloat16 (heatmaps decoded in
+    float32): off by default on every device, since it lost the robot in a clip that float32 follows
+    (bench/README.md, "The keypoint model in bfloat16")."""
+
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", bfloat16: bool = False):
         state = torch.load(checkpoint, map_location=device, weights_only=True)
         if state.get("format") != "unimo.keypoint-model/1":
             raise ValueError(f"{checkpoint}: not a unimo keypoint model")
@@ -249,13 +253,16 @@ class KeypointDetector:
         self.config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
         self.landmarks: list[str] = state["landmarks"]
         self.device = device
+        self.bfloat16 = bfloat16
         self.model = HeatmapNet(self.config).to(device).eval()
         self.model.load_state_dict(state["model"])
 
     @torch.no_grad()
     def detect_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         images = torch.as_tensor(crops, dtype=torch.float32, device=self.device).permute(0, 3, 1, 2) / 255.0
-        return decode(self.model(images))
+        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16, enabled=self.bfloat16):
+            heatmaps = self.model(images)
+        return decode(heatmaps.float())
 
     def track(
         self,
