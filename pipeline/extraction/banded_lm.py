@@ -100,7 +100,7 @@ class _Banded:
         (their rows and columns taken out).
 
         Pairs of frames make a block-tridiagonal system (36 × 36 blocks: no residual reaches three frames
-        on), solved by block Cholesky in one pass down the clips and one back."""
+        on), solved by block cyclic reduction."""
         diag, off1, off2 = (b.clone() for b in self.blocks)
         clips, frames = free.shape
         eye = torch.eye(TANGENT, dtype=diag.dtype, device=diag.device)
@@ -129,20 +129,37 @@ class _Banded:
             dim=-2,
         )
         rhs = rhs.reshape(clips, pairs, 2 * TANGENT, 1)
-        lower, below, y = [], [None], []
-        for k in range(pairs):
-            ak, yk = a[:, k], rhs[:, k]
-            if k:
-                m = torch.linalg.solve_triangular(lower[-1], b[:, k - 1], upper=False).mT
-                ak, yk = ak - m @ m.mT, yk - m @ y[-1]
-                below.append(m)
-            lower.append(torch.linalg.cholesky(ak))
-            y.append(torch.linalg.solve_triangular(lower[-1], yk, upper=False))
-        x = [None] * pairs
-        for k in reversed(range(pairs)):
-            yk = y[k] if k == pairs - 1 else y[k] - below[k + 1].mT @ x[k + 1]
-            x[k] = torch.linalg.solve_triangular(lower[k].mT, yk, upper=True)
-        return torch.stack(x, dim=1).reshape(clips, -1, TANGENT)[:, :frames]
+        return _cyclic_reduction(a, b, rhs).reshape(clips, -1, TANGENT)[:, :frames]
+
+
+def _cyclic_reduction(a: torch.Tensor, b: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    """x of a symmetric positive-definite block-tridiagonal system, rows i: b[i-1]^T x[i-1] + a[i] x[i] + b[i] x[i+1]
+    = r[i], with a (B, n, m, m), b (B, n-1, m, m) and r (B, n, m, k).
+
+    Block cyclic reduction: the odd rows are eliminated all at once, which leaves a system of the same form
+    in the even rows (Schur complements of a positive-definite matrix: still positive definite), solved the same
+    way; then the odd unknowns follow from their neighbours. log2(n) levels of batched operations, where a
+    pass down the rows and back takes n steps one after the other: on a GPU every step is a few launches."""
+    n = a.shape[1]
+    if n == 1:
+        return torch.cholesky_solve(r, torch.linalg.cholesky(a))
+    odd, even = n // 2, (n + 1) // 2
+    left = b[:, 0::2][:, :odd]  # odd row i meets row i-1 through b[i-1]^T
+    right = torch.cat([b[:, 1::2], torch.zeros_like(b[:, :1]).expand(-1, odd - len(b[0, 1::2]), -1, -1)], dim=1)
+    m = a.shape[-1]
+    solved = torch.cholesky_solve(torch.cat([left.mT, right, r[:, 1::2]], dim=-1), torch.linalg.cholesky(a[:, 1::2]))
+    x_left, y_right, z = solved[..., :m], solved[..., m : 2 * m], solved[..., 2 * m :]  # a_i^-1 times each
+    a_even, r_even = a[:, 0::2].clone(), r[:, 0::2].clone()
+    a_even[:, :odd] -= left @ x_left
+    r_even[:, :odd] -= left @ z
+    a_even[:, 1:] -= (right.mT @ y_right)[:, : even - 1]
+    r_even[:, 1:] -= (right.mT @ z)[:, : even - 1]
+    b_even = -(left @ y_right)[:, : even - 1]
+    x_even = _cyclic_reduction(a_even, b_even, r_even)
+    following = torch.cat([x_even[:, 1:], torch.zeros_like(x_even[:, :1])], dim=1)[:, :odd]
+    x_odd = z - x_left @ x_even[:, :odd] - y_right @ following
+    x = torch.stack([x_even[:, :odd], x_odd], dim=2).flatten(1, 2)
+    return torch.cat([x, x_even[:, odd:]], dim=1)
 
 
 def normal_equations(problem: Problem, states: torch.Tensor) -> _Banded:

@@ -35,7 +35,7 @@ def _dense_step(eq: _Banded, free: int, damping: float) -> np.ndarray:
     return np.linalg.solve(system, -eq.gradient[0].numpy().reshape(-1)[moving])
 
 
-@pytest.mark.parametrize("frames", [1, 2, 5, 8])
+@pytest.mark.parametrize("frames", [1, 2, 5, 8, 37, 75])  # 75: 38 pairs, six levels of reduction
 def test_the_banded_step_is_the_dense_solution_with_frame_0_held(frames):
     eq = _random_band(frames, seed=frames)
     free = torch.arange(frames)[None] > 0
