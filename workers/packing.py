@@ -28,10 +28,10 @@ class _Slot(Generic[Work, Result]):
 
 
 class Packer(Generic[Work, Result]):
-    """``run(works) → results`` (one per work, in order) runs each pack; an exception it raises is every
-    try's of that pack."""
+    """``run(works) → results`` (one per work, in order) runs each pack. A result that is an exception is
+    raised in its own try alone; an exception ``run`` raises is every try's of that pack."""
 
-    def __init__(self, run: Callable[[list[Work]], list[Result]]):
+    def __init__(self, run: Callable[[list[Work]], list[Result | BaseException]]):
         self._run = run
         self._cv = threading.Condition()
         self._queue: list[_Slot[Work, Result]] = []
@@ -60,7 +60,10 @@ class Packer(Generic[Work, Result]):
                 if len(results) != len(pack):
                     raise RuntimeError(f"a pack of {len(pack)} gave {len(results)} results")
                 for s, result in zip(pack, results, strict=True):
-                    s.result = result
+                    if isinstance(result, BaseException):
+                        s.error = result
+                    else:
+                        s.result = result
             except BaseException as exc:  # every try of the pack learns what went wrong
                 for s in pack:
                     s.error = exc

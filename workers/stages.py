@@ -21,7 +21,7 @@ from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.recogniser import Recogniser, RecogniserError
 from pipeline.devices import resolve_device
-from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, fit_detections
+from pipeline.extraction.extract import Detection, Extraction, ExtractionSettings, detect, fit_detections
 from pipeline.extraction.fit_file import FitFileError, FitRecord, load_fit, save_fit
 from pipeline.gates.geometric import geometric_gate
 from pipeline.gates.screening import (
@@ -148,24 +148,31 @@ class Extract:
             key = (s, device, ctx.robot, json.dumps(meta.camera, sort_keys=True))  # a pack: one fit, one camera
             return self.packer.submit(_Clip(ctx, io_, video, meta), key, s.pack_size(device), s.pack_wait_s)
 
-    def _extract(self, clips: list[_Clip]) -> list[StageResult]:
+    def _extract(self, clips: list[_Clip]) -> list[StageResult | BaseException]:
         """A pack of clips: each read and detected in turn (one clip's frames in memory at a time), then all
-        fitted together. A clip that cannot be read is rejected alone."""
+        fitted together. A clip that cannot be read is rejected alone, and an error is only its own clip's."""
         s: ExtractionSettings = clips[0].ctx.settings
         device = resolve_device(s.device)
         robot = clips[0].io.robot
         detector = self._detector(clips[0].ctx, device)
-        results: dict[int, StageResult] = {}
+        results: dict[int, StageResult | BaseException] = {}
         detections = {}
         for i, clip in enumerate(clips):
             try:
                 detections[i] = detect(robot, detector, clip.video, clip.meta, s.detect_batch)
             except VideoError as exc:
                 results[i] = StageResult(passed=False, reason=str(exc))
-        if detections:
-            fitted = fit_detections(robot, list(detections.values()), s.fit, device)
-            for i, extraction in zip(detections, fitted, strict=True):
-                results[i] = self._publish(clips[i], extraction, len(detections), device)
+            except Exception as exc:  # this clip's try fails (and is retried); the others go on
+                results[i] = exc
+        fitted = _fit_pack(robot, detections, s, device)
+        ok = sum(not isinstance(f, BaseException) for f in fitted.values())
+        for i, extraction in fitted.items():
+            try:
+                if isinstance(extraction, BaseException):
+                    raise extraction
+                results[i] = self._publish(clips[i], extraction, ok, device)
+            except Exception as exc:
+                results[i] = exc
         return [results[i] for i in range(len(clips))]
 
     @staticmethod
@@ -180,6 +187,26 @@ class Extract:
         io_.publish(Artifact.MOTION, motion_path)
         io_.publish(Artifact.FIT, fit_path)
         return StageResult(outputs=io_.outputs, metrics={**extraction.fit.stats, "device": device, "packed": packed})
+
+
+def _fit_pack(
+    robot, detections: dict[int, Detection], s: ExtractionSettings, device: str
+) -> dict[int, Extraction | BaseException]:
+    """The clips fitted together; where that fails, each alone (the same fit), so that an error is one clip's."""
+    if not detections:
+        return {}
+    try:
+        return dict(zip(detections, fit_detections(robot, list(detections.values()), s.fit, device), strict=True))
+    except Exception as exc:
+        if len(detections) == 1:
+            return {i: exc for i in detections}
+    fitted: dict[int, Extraction | BaseException] = {}
+    for i, detection in detections.items():
+        try:
+            fitted[i] = fit_detections(robot, [detection], s.fit, device)[0]
+        except Exception as exc:
+            fitted[i] = exc
+    return fitted
 
 
 class SemanticGate:

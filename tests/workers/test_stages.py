@@ -37,9 +37,10 @@ def test_a_corrupt_video_is_rejected_by_screening_and_extraction(context, store,
     assert not extracted.passed and "unreadable video" in extracted.reason
 
 
-def test_clips_that_arrive_together_are_fitted_in_one_pack_and_a_broken_one_alone_is_rejected(
-    context, store, go2, tmp_path
+def test_clips_that_arrive_together_are_fitted_in_one_pack_and_each_fails_alone(
+    context, store, go2, tmp_path, monkeypatch
 ):
+    """An unreadable clip in a pack is rejected, and a fault in one clip's fit fails its own try, not its pack's."""
     from pipeline.generation.backend import film
     from pipeline.generation.video_io import VideoMeta
     from pipeline.motion import Motion
@@ -69,6 +70,21 @@ def test_clips_that_arrive_together_are_fitted_in_one_pack_and_a_broken_one_alon
         assert results[i].outputs["fit"] == f"m{i:08d}/extracting/1/fit.npz"
     assert stages.Extract()(contexts[0]).metrics["packed"] == 1  # alone, it does not wait for a full pack
 
+    # A fault in one clip's fit (injected: the 18-frame clip's) fails that try alone; its pack-mate is fitted alone.
+    from pipeline.extraction.fitting import KinematicFitter
+
+    fit_many = KinematicFitter.fit_many
+
+    def faulty(self, clips, camera):
+        if any(len(c.keypoints) == 18 for c in clips):
+            raise FloatingPointError("injected")
+        return fit_many(self, clips, camera)
+
+    monkeypatch.setattr(KinematicFitter, "fit_many", faulty)
+    extract = stages.Extract()
+    results = _concurrently(extract, contexts[:2])
+    assert isinstance(results[2], FloatingPointError) and results[1].passed and results[1].metrics["packed"] == 1
+
 
 def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, go2):
     states = np.repeat(go2.default_state()[None], 24, axis=0)
@@ -87,9 +103,17 @@ TINY_TRACKING = {"env": {"envs_per_motion": 2}, "train": {"max_iterations": 1, "
 
 
 def _concurrently(stage, contexts) -> dict[int, object]:
-    """Each context's try run by ``stage`` in its own thread, as Ray runs an actor's concurrent tries."""
+    """Each context's try run by ``stage`` in its own thread, as Ray runs an actor's concurrent tries: its result,
+    or the exception it raised."""
     results: dict[int, object] = {}
-    threads = [threading.Thread(target=lambda c=c: results.__setitem__(c.motion_id, stage(c))) for c in contexts]
+
+    def run(c):
+        try:
+            results[c.motion_id] = stage(c)
+        except Exception as exc:
+            results[c.motion_id] = exc
+
+    threads = [threading.Thread(target=run, args=(c,)) for c in contexts]
     for t in threads:
         t.start()
     for t in threads:
