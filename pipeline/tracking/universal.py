@@ -100,17 +100,19 @@ class UniversalTrainer:
         checkpoint_every_s: float = 180.0,
         progress: Callable[[int, int, dict | None], None] | None = None,
     ) -> list[dict]:
-        """Train until ``settings.iterations`` or this call's ``time_budget_s``; with a ``checkpoint`` path, resume
-        from it if it exists and write it every few minutes and at the end. Returns the evaluation curve."""
+        """Train until ``settings.iterations`` or this call's ``time_budget_s``, but at least one chunk of
+        iterations a call (the first evaluation alone can take a CPU's whole budget); with a ``checkpoint`` path,
+        resume from it if it exists and write it every few minutes and at the end. Returns the evaluation curve."""
         s = self.settings
         if checkpoint is not None and checkpoint.exists():
             self._resume(checkpoint)
         started, last_save = time.perf_counter(), time.perf_counter()
-        seconds_before = self.seconds
+        seconds_before, first = self.seconds, self.iteration
         if self.iteration == 0 and not self.curve:
             self.curve.append(self.evaluate())
         while self.iteration < s.iterations:
-            if time_budget_s is not None and time.perf_counter() - started >= time_budget_s:
+            spent = time.perf_counter() - started
+            if time_budget_s is not None and self.iteration > first and spent >= time_budget_s:
                 break
             to_eval = s.eval_interval - self.iteration % s.eval_interval
             chunk = min(CHUNK, to_eval, s.iterations - self.iteration)

@@ -115,7 +115,7 @@ def test_a_run_resumes_and_exports_the_gates_weights(go2, tmp_path):
     held = make_corpus(go2, TINY.held_out).motions
     state = tmp_path / "state.pt"
     first = UniversalTrainer(go2, corpus, held, replace(TINY, iterations=1))
-    curve = first.train(checkpoint=state)
+    curve = first.train(time_budget_s=0.0, checkpoint=state)  # a call spent before it began still trains a chunk
     assert [p["iteration"] for p in curve] == [0, 1] and state.exists()
     assert set(curve[-1]) >= {"accepted_share", "mpjpe_deg", "mrpe_cm", "motions"}
 
