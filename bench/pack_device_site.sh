@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Pack what bench/gpu_figures.sh needs beyond the GPU image (Python 3.12, torch, numpy, opencv) into
 # .devwheels/c0..cN: a site-packages folder for Python 3.12, xz-compressed (≈ 290 MB) and split
-# into 50 MB parts, one per device call (a call carries at most 64 MiB, tree included).
+# into 54 MiB parts, one per device call (a call carries at most 64 MiB, tree included).
 # On the device, after the last part:  cat /tmp/dw/part_* | xz -d | tar x -C /tmp; PYTHONPATH=/tmp/site312
 # (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
 #   bash bench/pack_device_site.sh            # everything unimo needs (six parts)
@@ -17,13 +17,16 @@ plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platfo
 mapfile -t pins < <(.venv/bin/python bench/device_requirements.py --for "$purpose")
 python3 -m pip install -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" \
   --target "$work/site312" "${pins[@]}"
-rm -rf "$work/site312/ray/jars"  # Ray's Java runtime: 35 MB nobody here uses
+# What nothing here imports: Ray's Java runtime (35 MB), Warp's examples, MuJoCo Studio's browser
+# build. Fewer parts, fewer device calls before a run can start.
+rm -rf "$work/site312/ray/jars" "$work/site312/warp/examples" "$work/site312/mujoco_studio_wasm"
 # ffmpeg (≈ 50 MB compressed) only goes in its own part, carried where the machine has no ffmpeg of its own
 # (then IMAGEIO_FFMPEG_EXE=/tmp/ffmpeg/ffmpeg-linux-x86_64-*).
 mkdir -p "$work/ffmpeg" && mv "$work"/site312/imageio_ffmpeg/binaries/ffmpeg-* "$work/ffmpeg/" 2>/dev/null || true
 tar cf - -C "$work" site312 | xz -T0 -6 > "$work/site.tar.xz"
 rm -rf .devwheels && mkdir -p .devwheels
-split -b 50M -d "$work/site.tar.xz" .devwheels/part_
+# 54 MiB a part: with the tracked tree (≈ 9 MB) a call stays under its 64 MiB.
+split -b 54M -d "$work/site.tar.xz" .devwheels/part_
 n=0
 for p in .devwheels/part_*; do mkdir -p ".devwheels/c$n" && mv "$p" ".devwheels/c$n/"; n=$((n+1)); done
 mkdir -p .devwheels/ffmpeg && tar cf - -C "$work" ffmpeg | xz -T0 -6 > .devwheels/ffmpeg/ffmpeg.tar.xz
