@@ -123,21 +123,21 @@ class KinematicFitter:
 
     # --- stage 1: root poses by PnP ------------------------------------------------------------
     def _initial_roots(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera) -> np.ndarray:
+        """(T, 7): each frame's root pose by PnP from the frame before's (frame 0: standing). The loop keeps
+        rotation matrices, and turns them into quaternions once for the clip: per-frame conversions were four
+        fifths of its time, and they hold the GIL that packed clips' threads share."""
         k = camera.intrinsics()
         rt = camera.extrinsics()
         r_cw, t_cw = rt[:, :3], rt[:, 3]
         stand = self.robot.default_state()
-        roots = np.tile(stand[:7], (len(keypoints), 1))
-        previous = stand[:7]
+        position, r_wb = stand[:3].copy(), rot.np_apply(rot.to_matrix, stand[3:7])
+        positions, matrices = np.tile(position, (len(keypoints), 1)), np.tile(r_wb, (len(keypoints), 1, 1))
         for t in range(1, len(keypoints)):
             seen = confidence[t, self.rigid] >= self.settings.min_confidence
-            root = previous.copy()
             if seen.sum() >= 4:
                 # Initial guess: the previous frame's pose, in the camera frame.
-                r_wb = rot.np_apply(rot.to_matrix, previous[3:7])
-                r_cb = r_cw @ r_wb
-                rvec, _ = cv2.Rodrigues(r_cb)
-                tvec = (r_cw @ previous[:3] + t_cw).reshape(3, 1)
+                rvec, _ = cv2.Rodrigues(r_cw @ r_wb)
+                tvec = (r_cw @ position + t_cw).reshape(3, 1)
                 ok, rvec, tvec = cv2.solvePnP(
                     self.rigid_body[seen],
                     keypoints[t, self.rigid][seen].astype(np.float64),
@@ -151,12 +151,14 @@ class KinematicFitter:
                 if ok:
                     r_cb, _ = cv2.Rodrigues(rvec)
                     r_wb = r_cw.T @ r_cb
-                    root[:3] = r_cw.T @ (tvec.ravel() - t_cw)
-                    quat = rot.np_apply(rot.from_matrix, r_wb)
-                    root[3:7] = quat if np.dot(quat, previous[3:7]) >= 0 else -quat
-            roots[t] = root
-            previous = root
-        return roots
+                    position = r_cw.T @ (tvec.ravel() - t_cw)
+            positions[t], matrices[t] = position, r_wb
+        quats = rot.np_apply(rot.from_matrix, matrices)
+        quats[0] = stand[3:7]
+        # Continuous orientations: each frame's sign follows the one before (no flip of q to -q).
+        turns = np.where(np.einsum("ti,ti->t", quats[1:], quats[:-1]) < 0, -1.0, 1.0)
+        quats[1:] *= np.cumprod(turns)[:, None]
+        return np.concatenate([positions, quats], axis=1)
 
     # --- stage 2: everything at once -----------------------------------------------------------
     def fit(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera, fps: float) -> FitResult:
