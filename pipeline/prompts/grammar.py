@@ -30,7 +30,7 @@ def _call(rng: np.random.Generator) -> BehaviourCall:
 
 
 def program_seconds(calls: list[BehaviourCall]) -> float:
-    return sum(c.behaviour.seconds * TEMPOS[c.tempo] * c.repetitions for c in calls)
+    return sum(c.seconds() for c in calls)
 
 
 class GrammarProposer:

@@ -67,6 +67,12 @@ class BehaviourCall:
     def behaviour(self) -> Behaviour:
         return BY_NAME[self.name]
 
+    def seconds(self, take: float = 1.0) -> float:
+        """How long the call takes: the behaviour's duration at its tempo, times ``take`` (a performance's own
+        pace), never faster than the robot can perform it (``Behaviour.fastest``), times its repetitions."""
+        b = self.behaviour
+        return b.seconds * max(TEMPOS[self.tempo] * take, b.fastest) * self.repetitions
+
     def _fill(self, text: str) -> str:
         return text.format(side=self.side, direction=self.direction)
 

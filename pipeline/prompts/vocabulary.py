@@ -29,6 +29,8 @@ class Behaviour:
     directed: bool = False  # takes {direction}
     repeatable: bool = False  # takes repetitions
     scalable: bool = True  # takes tempo and amplitude
+    # The shortest share of ``seconds`` the robot can perform it in: "quickly" (TEMPOS) is no quicker than this.
+    fastest: float = 0.0
 
 
 VOCABULARY: tuple[Behaviour, ...] = (
@@ -179,6 +181,7 @@ VOCABULARY: tuple[Behaviour, ...] = (
         4.5,
         ("spin", "full circle", "twirl"),
         directed=True,
+        fastest=0.9,  # at 0.7 (quickly) the legs cross each other mid-turn; at 0.8 6 of 20 takes still did
     ),
     Behaviour(
         "turn_around",

@@ -19,8 +19,9 @@ from pipeline.generation.choreography.primitives import PRIMITIVES
 from pipeline.generation.choreography.shapes import smoothstep
 from pipeline.generation.choreography.signals import FPS, Signals, Step
 from pipeline.motion import Motion
+from pipeline.motion.velocity import joint_velocity
 from pipeline.prompts.proposal import BehaviourCall, Proposal, ProposalError
-from pipeline.prompts.vocabulary import AMPLITUDES, TEMPOS
+from pipeline.prompts.vocabulary import AMPLITUDES
 from pipeline.robot.ik import solve_feet
 from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import Robot
@@ -28,6 +29,9 @@ from pipeline.robot.model import Robot
 STAND_S = 0.6  # standing still at both ends
 MIN_CLIP_S, MAX_CLIP_S = 5.0, 15.0
 REACH_TOLERANCE = 0.004  # m: a stance foot further than this from its anchor is "not reached"
+# Of each motor's speed limit, what a choreographed joint may use: the rest is room for an extraction's noise, so
+# that a filmed clip of a good motion does not come back over the limit.
+SPEED_SHARE = 0.9
 
 
 class ChoreographyError(ValueError):
@@ -45,7 +49,7 @@ def plan(calls: tuple[BehaviourCall, ...], tempo: float = 1.0) -> tuple[list[Seg
     """Lay behaviours out in time: 5–15 s with standing frames at both ends."""
     if not calls:
         raise ChoreographyError("nothing to choreograph: the prompt names no known behaviour")
-    seconds = np.array([c.behaviour.seconds * TEMPOS[c.tempo] * c.repetitions * tempo for c in calls])
+    seconds = np.array([c.seconds(tempo) for c in calls])
     body = seconds.sum()
     room = MAX_CLIP_S - 2 * STAND_S - len(calls) / FPS  # per-segment rounding never pushes past 15 s
     if body > room:
@@ -96,9 +100,10 @@ class Choreographer:
         for _ in range(6):
             result = self._solve(segments, total, scales)
             bad = self._unreached_segment(result, segments)
+            bad = self._too_fast_segment(result, segments) if bad is None else bad
             if bad is None:
                 break
-            scales[bad] *= 0.8  # too far for the legs: the same behaviour, smaller
+            scales[bad] *= 0.8  # too far for the legs, or too fast for the motors: the same behaviour, smaller
         meta = {
             "generator": "choreographer",
             "prompt": proposal.text,
@@ -199,11 +204,21 @@ class Choreographer:
         worst = residual.max(axis=1)
         if worst.max() <= REACH_TOLERANCE:
             return None
-        frame = int(worst.argmax())
-        for i, seg in enumerate(segments):
-            if seg.start <= frame < seg.start + seg.frames:
-                return i
-        return None
+        return _segment_at(segments, int(worst.argmax()))
+
+    def _too_fast_segment(self, chor: Choreography, segments: list[Segment]) -> int | None:
+        """The segment where a joint goes fastest, if that is over SPEED_SHARE of its motor's limit (near a leg's
+        full reach the IK's joints speed up: a smaller gesture there is a slower one)."""
+        allowed = SPEED_SHARE * np.asarray(self.robot.description.motors.velocity_limits)
+        share = (np.abs(joint_velocity(chor.motion)) / allowed).max(axis=1)
+        return _segment_at(segments, int(share.argmax())) if share.max() > 1.0 else None
+
+
+def _segment_at(segments: list[Segment], frame: int) -> int | None:
+    for i, seg in enumerate(segments):
+        if seg.start <= frame < seg.start + seg.frames:
+            return i
+    return None
 
 
 def _ypr_to_quat(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:

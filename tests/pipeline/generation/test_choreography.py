@@ -52,6 +52,20 @@ def test_every_behaviour_is_a_valid_reference(go2, choreographer, every_behaviou
         assert speed < 15.0, f"{name}: joints jump ({speed:.1f} rad/s)"
 
 
+def test_every_behaviour_at_its_quickest_and_largest_is_one_the_robot_can_perform(go2, choreographer):
+    """What the tracking gate's pre-check refuses (a robot through itself, joints beyond their motors) is
+    never what the sim generator films: a "quickly" no quicker than the behaviour can be performed."""
+    from pipeline.tracking.feasibility import check_reference
+
+    for b in VOCABULARY:
+        if not b.scalable:
+            continue
+        call = BehaviourCall(b.name, tempo="quickly", amplitude="energetically",
+                             side="right" if b.sided else "", direction="right" if b.directed else "")  # fmt: skip
+        decision = check_reference(go2, choreographer(Proposal.of([call])).motion)
+        assert decision.passed, f"{b.name}: {decision.reason}"
+
+
 def _descriptor(motion) -> np.ndarray:
     """Time-normalised joints, root height, orientation and travel: what a viewer sees."""
     s = motion.states[np.linspace(0, motion.num_frames - 1, 100).astype(int)]
