@@ -1,7 +1,8 @@
 """Keypoint training data the project makes itself: renders with known 2D landmarks and visibility.
 
 Poses mix frames of choreographed behaviours (half of them turned to any heading), of fast procedural gaits and
-uniform joint-limit samples; the camera jitters around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
+uniform joint-limit samples; the camera jitters around the canonical view (position, focal length, now and
+then cutting the robot at the frame's edge).
 What a video model may draw is randomised: the robot's look (a built-in robot is rendered with its meshes
 or its primitives), light, floor and shell colours, light direction, floor reflection, and the image's
 defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes). Each sample is a top-down

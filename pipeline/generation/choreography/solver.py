@@ -3,7 +3,8 @@
 Behaviours are laid out in time (``plan``), each primitive fills its segment's signals, and the feet are
 then solved, not animated: stance feet stay on their world anchors (no sliding, on the floor), stepping
 feet follow their arcs, gesture feet follow the body; leg IK gives the 12 joints inside their limits. A
-segment whose feet cannot be reached is replayed with less amplitude.
+segment whose feet cannot be reached, whose joints pass their motors' speed, or whose travel takes the robot
+out of its fixed camera's view is replayed with less amplitude.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ REACH_TOLERANCE = 0.004  # m: a stance foot further than this from its anchor is
 # Of each motor's speed limit, what a choreographed joint may use: the rest is room for an extraction's noise, so
 # that a filmed clip of a good motion does not come back over the limit.
 SPEED_SHARE = 0.9
+# The stage is what the robot's fixed camera sees: every landmark stays this share of the frame's height inside
+# its edges (the shell and feet reach past the landmarks), or the segment that carried it there travels less.
+STAGE_MARGIN = 0.06
 
 
 class ChoreographyError(ValueError):
@@ -99,11 +103,16 @@ class Choreographer:
         ]
         for _ in range(6):
             result = self._solve(segments, total, scales)
-            bad = self._unreached_segment(result, segments)
-            bad = self._too_fast_segment(result, segments) if bad is None else bad
-            if bad is None:
+            # Too far for the legs, too fast for the motors or out of the camera's view: the same behaviour, smaller.
+            smaller = (
+                self._unreached_segment(result, segments)
+                or self._too_fast_segment(result, segments)
+                or self._off_stage_segment(result, segments)
+            )
+            if smaller is None:
                 break
-            scales[bad] *= 0.8  # too far for the legs, or too fast for the motors: the same behaviour, smaller
+            bad, factor = smaller
+            scales[bad] *= factor
         meta = {
             "generator": "choreographer",
             "prompt": proposal.text,
@@ -199,19 +208,48 @@ class Choreographer:
             anchors[t:, leg] = planted
         return anchors, stepping
 
-    def _unreached_segment(self, chor: Choreography, segments: list[Segment]) -> int | None:
+    # Each check: (segment, factor for its amplitude) to replay smaller, or None.
+    def _unreached_segment(self, chor: Choreography, segments: list[Segment]) -> tuple[int, float] | None:
         residual = np.where(chor.contact, chor.residual, 0.0)
         worst = residual.max(axis=1)
         if worst.max() <= REACH_TOLERANCE:
             return None
-        return _segment_at(segments, int(worst.argmax()))
+        return _shrink(_segment_at(segments, int(worst.argmax())))
 
-    def _too_fast_segment(self, chor: Choreography, segments: list[Segment]) -> int | None:
+    def _too_fast_segment(self, chor: Choreography, segments: list[Segment]) -> tuple[int, float] | None:
         """The segment where a joint goes fastest, if that is over SPEED_SHARE of its motor's limit (near a leg's
         full reach the IK's joints speed up: a smaller gesture there is a slower one)."""
         allowed = SPEED_SHARE * np.asarray(self.robot.description.motors.velocity_limits)
         share = (np.abs(joint_velocity(chor.motion)) / allowed).max(axis=1)
-        return _segment_at(segments, int(share.argmax())) if share.max() > 1.0 else None
+        return _shrink(_segment_at(segments, int(share.argmax()))) if share.max() > 1.0 else None
+
+    def _off_stage_segment(self, chor: Choreography, segments: list[Segment]) -> tuple[int, float] | None:
+        """The segment that travelled furthest before the robot first leaves the stage (None: it never does, or
+        nothing travelled: no smaller walk brings it back). Travel is proportional to amplitude, so its factor is
+        about the share of the segment's travel done when the robot left."""
+        camera = self.robot.canonical_camera
+        pixels = camera.project_np(self.fk.landmarks(torch.tensor(chor.motion.states)).numpy())
+        margin = STAGE_MARGIN * camera.height
+        inside = (pixels >= margin) & (pixels <= np.array([camera.width, camera.height]) - margin)
+        off = np.flatnonzero(~inside.all(axis=(1, 2)))
+        if not len(off):
+            return None
+        root, first = chor.motion.states[:, :2], off[0]
+        ends = [min(s.start + s.frames, first) - 1 for s in segments]
+        moved = [
+            float(np.linalg.norm(root[end] - root[s.start - 1])) if s.start < first else 0.0
+            for s, end in zip(segments, ends, strict=True)
+        ]
+        bad = int(np.argmax(moved))
+        if moved[bad] <= 0.01:
+            return None
+        seg = segments[bad]
+        whole = float(np.linalg.norm(root[seg.start + seg.frames - 1] - root[seg.start - 1]))
+        return bad, float(np.clip(0.95 * moved[bad] / whole, 0.1, 0.8))
+
+
+def _shrink(segment: int | None) -> tuple[int, float] | None:
+    return None if segment is None else (segment, 0.8)
 
 
 def _segment_at(segments: list[Segment], frame: int) -> int | None:

@@ -66,6 +66,22 @@ def test_every_behaviour_at_its_quickest_and_largest_is_one_the_robot_can_perfor
         assert decision.passed, f"{b.name}: {decision.reason}"
 
 
+@pytest.mark.parametrize("prompt", ["walks forward a few steps three times", "side-steps to the left three times"])
+def test_a_walk_too_long_for_the_camera_s_view_is_shortened_to_stay_in_it(go2, choreographer, prompt):
+    """A fixed camera films the performance: a good clip never walks out of its frame, it walks less far."""
+    from pipeline.generation.choreography.solver import STAGE_MARGIN
+
+    motion = choreographer(parse_prompt(f"{prompt}, energetically")).motion
+    camera = go2.canonical_camera
+    landmarks = ForwardKinematics(go2, dtype=torch.float64).landmarks(torch.tensor(motion.states))
+    pixels = camera.project_np(landmarks.numpy())
+    margin = STAGE_MARGIN * camera.height
+    assert (pixels >= margin).all() and (pixels <= np.array([camera.width, camera.height]) - margin).all()
+    travel = np.linalg.norm(motion.states[-1, :2] - motion.states[0, :2])
+    assert travel > 0.2, f"{prompt}: it still walks ({travel:.2f} m)"
+    assert motion.meta["amplitude_scales"][0] < 1.0
+
+
 def _descriptor(motion) -> np.ndarray:
     """Time-normalised joints, root height, orientation and travel: what a viewer sees."""
     s = motion.states[np.linspace(0, motion.num_frames - 1, 100).astype(int)]
