@@ -18,6 +18,11 @@ from pipeline.generation.render import SceneRenderer
 from pipeline.robot.camera import Camera
 from pipeline.robot.model import Robot
 
+# Compared frames in the worst-window score (1 s at 24 fps, every 4th frame): where in a clip the re-render
+# departs from the video. A score, not a criterion: on the calibration corpus it did not separate a resized
+# limb from good clips (bench/README.md, "The semantic gate's worst second").
+WINDOW = 6
+
 
 @dataclass(frozen=True)
 class SemanticSettings:
@@ -50,6 +55,13 @@ def frame_similarity(
     return (embedder.embed(source, background) * embedder.embed(rendered, background)).sum(-1)
 
 
+def worst_window(similarity: np.ndarray, window: int) -> float:
+    """The lowest mean of ``window`` consecutive compared frames (the whole clip's mean if it is shorter)."""
+    if len(similarity) <= window:
+        return float(similarity.mean())
+    return float(np.lib.stride_tricks.sliding_window_view(similarity, window).mean(-1).min())
+
+
 def semantic_gate(
     robot: Robot,
     frames: np.ndarray,
@@ -72,6 +84,7 @@ def semantic_gate(
     scores = {
         "similarity": mean,
         "min_frame_similarity": float(similarity.min()),
+        "min_window_similarity": worst_window(similarity, WINDOW),
         "threshold": threshold,
         "frames_compared": float(len(picked)),
     }

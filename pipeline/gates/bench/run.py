@@ -57,7 +57,8 @@ class ClipOutcome:
     prompt: str
     defect: str | None
     family: str
-    decisions: dict[str, dict[str, Any]]  # gate → {"passed", "reason"}; a gate that could not judge is absent
+    # gate → {"passed", "reason", "scores"}; a gate that could not judge is absent
+    decisions: dict[str, dict[str, Any]]
     seconds: float
     skipped: str | None = None  # why the clip could not be filmed with its defect (left out of the figures)
 
@@ -94,7 +95,8 @@ class GateBench:
         out: dict[str, dict[str, Any]] = {}
 
         def record(gate: str, decision: GateDecision) -> None:
-            out[gate] = {"passed": decision.passed, "reason": decision.reason}
+            scores = {k: float(v) for k, v in decision.scores.items()}  # numpy scalars are no JSON
+            out[gate] = {"passed": decision.passed, "reason": decision.reason, "scores": scores}
 
         camera = robot.canonical_camera.scaled(s.generating.resolution_scale)
         made = None

@@ -63,6 +63,7 @@ def test_every_gate_judges_every_clip_and_the_defects_are_caught_where_they_shou
     assert not flicker.decisions["screening"]["passed"]
     assert not hovering.decisions["tracking"]["passed"]
     assert "does not fall freely" in hovering.decisions["tracking"]["reason"]
+    assert hovering.decisions["tracking"]["scores"]["flight_s"] > 0.5  # the scores it was decided on, for calibration
 
 
 def test_the_figures_count_the_gates_decisions(judged):

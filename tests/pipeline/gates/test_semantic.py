@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.gates import calibration as cal
 from pipeline.gates.embedders import ClipEmbedder, SilhouetteEmbedder
-from pipeline.gates.semantic import semantic_gate
+from pipeline.gates.semantic import semantic_gate, worst_window
 from tests.pipeline.gates import clips
 
 
@@ -50,6 +50,13 @@ def test_swapped_legs_fail_while_the_paw_waves(go2, other_clip):
     assert semantic_gate(go2, clip.frames[window], truth[window], camera, embedder).passed
     swapped = cal.swapped_legs(truth)[window]
     assert not semantic_gate(go2, clip.frames[window], swapped, camera, embedder).passed
+
+
+def test_the_worst_window_is_the_lowest_mean_of_consecutive_compared_frames():
+    similarity = np.array([0.99, 0.98, 0.6, 0.7, 0.99, 0.97])
+    assert worst_window(similarity, 2) == pytest.approx(0.65)
+    assert worst_window(similarity, 1) == pytest.approx(0.6)
+    assert worst_window(similarity, 10) == pytest.approx(similarity.mean())  # shorter than a window: the clip
 
 
 def test_a_warped_video_does_not_match_its_trajectory(go2, good_clip):
