@@ -1,8 +1,7 @@
 """Keypoint training data the project makes itself: renders with known 2D landmarks and visibility.
 
-Poses mix frames of choreographed behaviours (half of them turned to any heading), of fast procedural gaits and
-uniform joint-limit samples; the camera jitters around the canonical view (position, focal length, now and
-then cutting the robot at the frame's edge).
+Poses mix frames of choreographed behaviours, of fast procedural gaits and uniform joint-limit samples; the
+camera jitters around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
 What a video model may draw is randomised: the robot's look (a built-in robot is rendered with its meshes
 or its primitives), light, floor and shell colours, light direction, floor reflection, and the image's
 defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes). Each sample is a top-down
@@ -47,9 +46,6 @@ class SynthSettings:
     crop: int = CROP
     choreographed_share: float = 0.45
     gait_share: float = 0.25  # fast procedural gaits (pipeline/generation/gaits.py); the rest: joints uniform in limits
-    # Of the choreographed frames, those turned to a uniform heading: choreography faces one way 90 % of the
-    # time, and a robot turning towards the camera is where the detector confused the legs.
-    turned_share: float = 0.5
     padding: tuple[float, float] = (1.15, 1.5)  # crop side = box side × this
     mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
     defect_share: float = 0.5  # samples given one or more image defects
@@ -305,11 +301,6 @@ def _poses(robot: Robot, settings: SynthSettings, rng: np.random.Generator) -> n
             frames.append(motion.states[rng.choice(motion.num_frames, size=min(100, motion.num_frames))])
         pool = np.concatenate(frames)
         states[:n_chor] = pool[rng.choice(len(pool), size=n_chor)]
-        turned = np.flatnonzero(rng.random(n_chor) < settings.turned_share)
-        heading = np.zeros((len(turned), 3))
-        heading[:, 2] = rng.uniform(-np.pi, np.pi, size=len(turned))
-        # About the body's own vertical axis: the pose and its place in view stay, the heading changes.
-        states[turned, 3:7] = rot.np_apply(rot.multiply, rot.np_apply(rot.exp, heading), states[turned, 3:7])
     if n_gait:
         fk = ForwardKinematics(robot, dtype=torch.float64)
         gaits = [gait_sequence(robot, rng, fk=fk) for _ in range(-(-n_gait // 20))]

@@ -77,19 +77,6 @@ def test_the_dataset_shows_both_looks_of_a_built_in_robot(dataset_dir):
     assert 0.4 < looks.count("mesh") / 48 < 0.8  # SynthSettings.mesh_share of them: the real robot's look
 
 
-def test_choreographed_poses_are_seen_from_every_side(go2):
-    from pipeline import rotations as rot
-    from pipeline.extraction.synthetic import _poses
-
-    settings = SynthSettings(count=400, choreographed_share=1.0, gait_share=0.0)
-    states = _poses(go2, settings, np.random.default_rng(1))
-    heading = np.degrees(rot.np_apply(rot.yaw, states[:, 3:7]))
-    counts, _ = np.histogram(heading, bins=np.arange(-180, 181, 90))
-    # Choreography alone faces one way; SynthSettings.turned_share of its frames face any way.
-    assert (counts > 0.1 * len(states)).all(), counts
-    assert (np.abs(np.linalg.norm(states[:, 3:7], axis=1) - 1) < 1e-9).all()
-
-
 @pytest.mark.parametrize("kind", DEFECTS)
 def test_each_defect_changes_the_frame_and_an_occluder_hides_what_it_covers(kind):
     rng = np.random.default_rng(3)
