@@ -244,7 +244,8 @@ class Choreographer:
         if moved[bad] <= 0.01:
             return None
         seg = segments[bad]
-        whole = float(np.linalg.norm(root[seg.start + seg.frames - 1] - root[seg.start - 1]))
+        # A segment that comes back towards where it started has travelled at least as far as it is at its end.
+        whole = max(float(np.linalg.norm(root[seg.start + seg.frames - 1] - root[seg.start - 1])), moved[bad])
         return bad, float(np.clip(0.95 * moved[bad] / whole, 0.1, 0.8))
 
 
