@@ -132,7 +132,7 @@ def in_view(robot, motion: Motion, camera) -> np.ndarray:
 
     fk = ForwardKinematics(robot, dtype=torch.float64)
     pixels = camera.project_np(fk.landmarks(torch.tensor(motion.states)).numpy())  # (T, K, 2)
-    return ((pixels >= 0) & (pixels < np.array([camera.width, camera.height]))).all((1, 2))
+    return camera.inside(pixels).all(1)
 
 
 def film_clips(robot, args, folder: Path) -> list[dict]:

@@ -75,6 +75,11 @@ class Camera:
             pixels, _ = self.project(torch.as_tensor(np.asarray(points, dtype=np.float64)))
         return pixels.numpy()
 
+    def inside(self, pixels: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
+        """Pixels (..., 2) → (...,) True where a pixel is in the image, at least ``margin_px`` from its edges."""
+        size = np.array([self.width, self.height])
+        return ((pixels >= margin_px) & (pixels < size - margin_px)).all(-1)
+
     # --- construction and metadata -----------------------------------------------------------
     @staticmethod
     def from_spec(spec: CameraSpec) -> Camera:

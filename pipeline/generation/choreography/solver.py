@@ -229,9 +229,7 @@ class Choreographer:
         about the share of the segment's travel done when the robot left."""
         camera = self.robot.canonical_camera
         pixels = camera.project_np(self.fk.landmarks(torch.tensor(chor.motion.states)).numpy())
-        margin = STAGE_MARGIN * camera.height
-        inside = (pixels >= margin) & (pixels <= np.array([camera.width, camera.height]) - margin)
-        off = np.flatnonzero(~inside.all(axis=(1, 2)))
+        off = np.flatnonzero(~camera.inside(pixels, STAGE_MARGIN * camera.height).all(axis=1))
         if not len(off):
             return None
         root, first = chor.motion.states[:, :2], off[0]

@@ -93,3 +93,11 @@ def test_camera_metadata_round_trips_and_rejects_bad_rotation(go2):
     bad = camera.to_dict() | {"rotation": [1, 0, 0, 0, 2, 0, 0, 0, 1]}
     with pytest.raises(ValueError, match="orthonormal"):
         Camera.from_dict(bad)
+
+
+def test_a_pixel_is_inside_the_image_only_away_from_its_edges_by_the_margin(go2):
+    camera = go2.canonical_camera
+    w, h = camera.width, camera.height
+    pixels = np.array([[0.0, 0.0], [w - 0.5, h - 0.5], [w, 10.0], [-1.0, 10.0], [20.0, 20.0], [w - 20.0, 10.0]])
+    np.testing.assert_array_equal(camera.inside(pixels), [True, True, False, False, True, True])
+    np.testing.assert_array_equal(camera.inside(pixels, margin_px=15.0), [False, False, False, False, True, False])
