@@ -55,6 +55,11 @@ class FeasibilityLimits:
     skate_speed_m_s: float = 0.3  # a foot on the floor moving faster than this is sliding ...
     skate_max_m: float = 0.25  # ... and one that slides further than this in one go skates
     min_flight_s: float = 0.1  # all feet off the floor this long is a flight phase
+    # ... judged only where its lowest foot rises this high above standing: an extracted planted foot reads up to
+    # 4 cm high (99th percentile; 6 cm at the 99.9th), so lower "flights" are the extraction's noise, not evidence
+    # that the robot left the floor (calibration seed 5: good clips' false flights 3.1-4.9 cm, hovering 9-17 cm;
+    # bench/README.md, "A flight the extraction can see").
+    flight_clearance_m: float = 0.06
     ballistic_tolerance_m_s2: float = 3.0  # a flight's mean vertical acceleration may differ from -g by this
     # Two of the robot's own collision geoms overlapping deeper than this for self_contact_s: legs through each
     # other or the body. Choreographed behaviours overlap 0 cm, the mocap clips at most 1.3 cm for an instant

@@ -5,8 +5,9 @@ Checks on the reference itself (50 Hz), each a physical law or a limit of the ro
 - joint speeds within the motors' limits (``motors.joint_velocity``);
 - feet not through the floor, and no part of the robot through another (its collision geoms);
 - a foot on the floor does not slide far along it (skating; a pivot's few centimetres are a foot's own);
-- when all four feet are off the floor the body falls as gravity says (no hovering), and it rises no higher
-  than the robot can jump (``motors.max_jump_height_m``).
+- when all four feet are off the floor, and clearly so (higher than an extracted planted foot reads), the body
+  falls as gravity says (no hovering), and it rises no higher than the robot can jump
+  (``motors.max_jump_height_m``).
 
 A reference that fails is rejected with the reason, without spending a GPU-second on it; one that passes
 still has to be tracked by a policy to be accepted.
@@ -146,15 +147,20 @@ def _flight(
     limits: FeasibilityLimits,
     fps: float,
 ) -> GateDecision:
-    airborne = (feet[..., 2] > stand_z + limits.contact_height_m).all(axis=1)
+    lowest = feet[..., 2].min(axis=1) - stand_z  # (T,) the lowest foot above its standing height
+    airborne = lowest > limits.contact_height_m
     need = max(3, round(limits.min_flight_s * fps))
     accel = np.zeros_like(root_z)
     accel[1:-1] = (root_z[2:] - 2 * root_z[1:-1] + root_z[:-2]) * fps**2
     rise = float(root_z.max() - stand_height)
-    scores = {"max_rise_m": rise, "flight_s": float(airborne.sum() / fps)}
+    scores = {
+        "max_rise_m": rise,
+        "flight_s": float(airborne.sum() / fps),
+        "flight_clearance_m": float(lowest.max(initial=0.0)),
+    }
     ceiling = robot.description.motors.max_jump_height_m
     for start, end in _runs(airborne):
-        if end - start < need:
+        if end - start < need or lowest[start:end].max() < limits.flight_clearance_m:
             continue
         inner = accel[start + 1 : end - 1]
         mean = float(inner.mean()) if inner.size else -GRAVITY

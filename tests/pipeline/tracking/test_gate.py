@@ -51,6 +51,18 @@ def test_every_infeasible_reference_is_rejected_before_training_with_its_defect(
     assert "the robot through itself" in reasons["self_collision"]
 
 
+@pytest.mark.parametrize(("lift_m", "hovers"), [(0.04, False), (0.09, True)])
+def test_a_flight_is_judged_only_where_every_foot_is_clearly_off_the_floor(go2, standing, lift_m, hovers):
+    """The whole robot held up for 0.6 s: at 4 cm its feet are where extracted planted feet read (noise, not a
+    flight: FeasibilityLimits.flight_clearance_m), at 9 cm it hovers."""
+    states = standing.states.copy()
+    states[10:40, 2] += lift_m
+    decision = check_reference(go2, replace(standing, states=states))
+    assert decision.passed is not hovers, decision.reason
+    assert ("does not fall freely" in decision.reason) is hovers
+    assert decision.scores["flight_clearance_m"] == pytest.approx(lift_m, abs=1e-3)
+
+
 @pytest.mark.parametrize("text", FEASIBLE_PROMPTS)
 def test_choreographed_clips_are_feasible(go2, choreographer, text):
     decision = check_reference(go2, clip(choreographer, text))
