@@ -2,8 +2,12 @@
 count, in order.
 
 Runs shorter than ``MIN_RUN_S`` are transitions or flicker: each joins the neighbour the network finds more
-likely over its frames. Standing is not a behaviour; two runs of one behaviour with only standing between them
-read as one call (the prompt's side is compared the same way, ``pipeline.alignment.gate``).
+likely over its frames. A run read as a turning behaviour (``Behaviour.turn``) is checked against the heading
+the trajectory shows over it, the extraction's most accurate quantity: it becomes the turn nearest to how far
+the robot turned, or, turned less than half the smallest, a transition that joins its neighbour (a robot
+standing after a turn, facing away with a leg misplaced, reads to the network as more turning). Standing is not
+a behaviour; two runs of one behaviour with only standing between them read as one call (the prompt's side is
+compared the same way, ``pipeline.alignment.gate``).
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ from pipeline.prompts.proposal import BehaviourCall, Proposal
 from pipeline.prompts.vocabulary import BY_NAME
 
 MIN_RUN_S = 0.4
+STAND_LABEL = LABELS.index(STAND)
+TURNS = {LABELS.index(b.name): b.turn for b in BY_NAME.values() if b.turn > 0}  # label → how far it turns (rad)
+NOT_A_TURN = -1  # a run read as a turn whose heading did not turn: it joins a neighbour
 
 
 @dataclass(frozen=True)
@@ -60,17 +67,36 @@ def _runs(labels: np.ndarray) -> list[list[int]]:
     return [[int(labels[s]), int(s), int(e)] for s, e in zip(starts, ends, strict=True)]
 
 
+def _join_neighbour(runs: list[list[int]], i: int, behaviour: np.ndarray) -> list[list[int]]:
+    """Run ``i`` relabelled as the neighbour the network finds more likely over its frames, then merged (one
+    that is alone becomes standing)."""
+    _, s, e = runs[i]
+    neighbours = [j for j in (i - 1, i + 1) if 0 <= j < len(runs) and runs[j][0] != NOT_A_TURN]
+    label = max((runs[j][0] for j in neighbours), key=lambda n: behaviour[s:e, n].mean(), default=STAND_LABEL)
+    runs[i][0] = label
+    return _merge_equal(runs)
+
+
 def _absorb_short(runs: list[list[int]], behaviour: np.ndarray, min_frames: int) -> list[list[int]]:
     while len(runs) > 1:
         short = [i for i, (_, s, e) in enumerate(runs) if e - s < min_frames]
         if not short:
             break
-        i = min(short, key=lambda j: runs[j][2] - runs[j][1])
-        _, s, e = runs[i]
-        neighbours = [j for j in (i - 1, i + 1) if 0 <= j < len(runs)]
-        j = max(neighbours, key=lambda n: behaviour[s:e, runs[n][0]].mean())
-        runs[i][0] = runs[j][0]
-        runs = _merge_equal(runs)
+        runs = _join_neighbour(runs, min(short, key=lambda j: runs[j][2] - runs[j][1]), behaviour)
+    return runs
+
+
+def _check_turns(runs: list[list[int]], behaviour: np.ndarray, heading: np.ndarray) -> list[list[int]]:
+    """Each run read as a turn becomes the turn nearest to how far the heading turned over it; one nearer to not
+    turning at all joins its neighbour."""
+    for run in runs:
+        label, s, e = run
+        if label in TURNS:
+            turned = abs(float(heading[e - 1] - heading[s]))
+            run[0] = min([NOT_A_TURN, *TURNS], key=lambda t: abs(TURNS.get(t, 0.0) - turned))
+    runs = _merge_equal(runs)
+    while NOT_A_TURN in (labels := [r[0] for r in runs]):
+        runs = _join_neighbour(runs, labels.index(NOT_A_TURN), behaviour)
     return runs
 
 
@@ -87,8 +113,9 @@ def _merge_equal(runs: list[list[int]]) -> list[list[int]]:
 def decode(p: FrameProbabilities) -> Recognition:
     labels = p.behaviour.argmax(axis=1)
     runs = _absorb_short(_runs(labels), p.behaviour, max(1, round(MIN_RUN_S * p.fps)))
-    stand = LABELS.index(STAND)
-    moving = _merge_equal([r for r in runs if r[0] != stand])
+    if p.heading is not None:
+        runs = _check_turns(runs, p.behaviour, p.heading)
+    moving = _merge_equal([r for r in runs if r[0] != STAND_LABEL])
     calls = []
     for label, s, e in moving:
         name = LABELS[label]

@@ -27,6 +27,11 @@ START_S = 0.3  # the start height is the median over this first stretch
 JOINT_SPEED_SCALE = 0.1
 
 
+def heading(motion: Motion) -> np.ndarray:
+    """(T,) the root's heading (rad, unwrapped: a full turn reads 2π), at the motion's own rate."""
+    return np.unwrap(rot.np_apply(rot.yaw, motion.root_quat))
+
+
 def trajectory_features(motion: Motion) -> np.ndarray:
     """(T, FEATURES) float32 at FEATURE_FPS."""
     m = resample(motion, FEATURE_FPS)
@@ -34,7 +39,7 @@ def trajectory_features(motion: Motion) -> np.ndarray:
     quat = m.root_quat
     down = np.tile([0.0, 0.0, -1.0], (m.num_frames, 1))
     gravity = rot.np_apply(rot.rotate_inverse, quat, down)
-    yaw = np.unwrap(rot.np_apply(rot.yaw, quat))
+    yaw = heading(m)
     velocity = linear_velocity(m.root_pos, fps)
     c, s = np.cos(yaw), np.sin(yaw)
     forward = c * velocity[:, 0] + s * velocity[:, 1]

@@ -16,8 +16,9 @@ import torch
 from torch import nn
 
 from pipeline.alignment.corpus import COUNTS, LABELS, LATERAL
-from pipeline.alignment.features import FEATURE_FPS, FEATURES, trajectory_features
+from pipeline.alignment.features import FEATURE_FPS, FEATURES, heading, trajectory_features
 from pipeline.motion.motion import Motion
+from pipeline.motion.resample import resample
 
 
 class RecogniserError(ValueError):
@@ -63,6 +64,7 @@ class FrameProbabilities:
     lateral: np.ndarray  # (T, len(LATERAL))
     count: np.ndarray  # (T, len(COUNTS))
     fps: float = FEATURE_FPS
+    heading: np.ndarray | None = None  # (T,) the trajectory's heading (rad, unwrapped), not the network's
 
 
 class Recogniser:
@@ -81,7 +83,7 @@ class Recogniser:
         with torch.no_grad():
             logits = self.net(x)
         behaviour, lateral, count = (torch.softmax(t[0].float(), dim=-1).numpy() for t in logits)
-        return FrameProbabilities(behaviour, lateral, count)
+        return FrameProbabilities(behaviour, lateral, count, heading=heading(resample(motion, FEATURE_FPS)))
 
     def save(self, path: Path, recipe: str) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,7 @@ The choreographer (pipeline/generation/choreography/primitives.py) gives every n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 TEMPOS = {"slowly": 1.4, "": 1.0, "quickly": 0.7}
@@ -31,6 +32,9 @@ class Behaviour:
     scalable: bool = True  # takes tempo and amplitude
     # The shortest share of ``seconds`` the robot can perform it in: "quickly" (TEMPOS) is no quicker than this.
     fastest: float = 0.0
+    # How far it turns the robot's heading (rad): the choreographer turns it this far, and the alignment gate
+    # checks a recognised turn against the heading the extraction measured.
+    turn: float = 0.0
 
 
 VOCABULARY: tuple[Behaviour, ...] = (
@@ -182,6 +186,7 @@ VOCABULARY: tuple[Behaviour, ...] = (
         ("spin", "full circle", "twirl"),
         directed=True,
         fastest=0.9,  # at 0.7 (quickly) the legs cross each other mid-turn; at 0.8 6 of 20 takes still did
+        turn=2 * math.pi,
     ),
     Behaviour(
         "turn_around",
@@ -191,6 +196,7 @@ VOCABULARY: tuple[Behaviour, ...] = (
         3.0,
         ("turn around", "face away"),
         directed=True,
+        turn=math.pi,
     ),
     Behaviour(
         "pounce",

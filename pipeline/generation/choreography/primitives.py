@@ -243,19 +243,11 @@ def _jump(s, u, a, c):
     _jumps(s, u, a, c.repetitions, 0.12, 0.07)
 
 
-def _turn(s, u, a, c, angle: float) -> None:
-    s.travel[:, 2] = _dir(c) * angle * smoothstep((u - 0.1) / 0.7)
-    s.gait(TROT_PAIRS, period_s=0.5, height=0.06 * min(a, 1.2))
-
-
 @primitive("spin")
-def _spin(s, u, a, c):
-    _turn(s, u, a, c, 2 * math.pi)
-
-
 @primitive("turn_around")
-def _turn_around(s, u, a, c):
-    _turn(s, u, a, c, math.pi)
+def _turn(s, u, a, c):
+    s.travel[:, 2] = _dir(c) * c.behaviour.turn * smoothstep((u - 0.1) / 0.7)
+    s.gait(TROT_PAIRS, period_s=0.5, height=0.06 * min(a, 1.2))
 
 
 def _walk(s, u, a, distance: tuple[float, float]) -> None:

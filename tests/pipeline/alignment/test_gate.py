@@ -4,6 +4,7 @@ count; and it says why it rejects."""
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 
@@ -45,6 +46,27 @@ def test_runs_become_calls_in_order_with_side_and_count():
 def test_a_flicker_shorter_than_a_behaviour_joins_its_neighbours():
     seen = _seen(("nod", "", 2, 40), ("bow", "", 1, 3), ("nod", "", 2, 40))
     assert [c.call.name for c in seen.calls] == ["nod"]
+
+
+def _turning(heading_turns: list[tuple[int, float]], *runs):
+    """``runs`` between standing, with the trajectory's heading turning by each (frames, radians) in turn."""
+    p = _frames((STAND, "", 1, 15), *runs, (STAND, "", 1, 15))
+    steps = np.concatenate([np.full(15, 0.0), *(np.full(n, turn / n) for n, turn in heading_turns)])
+    steps = np.concatenate([steps, np.zeros(len(p.behaviour) - len(steps))])
+    return decode(replace(p, heading=np.cumsum(steps)))
+
+
+def test_a_turn_is_the_one_the_heading_shows():
+    """The network's turn label is checked against how far the trajectory turned over it."""
+    half, full = np.pi, 2 * np.pi
+    assert _turning([(60, full)], ("spin", "left", 1, 60)).summary() == "spin (left)"
+    assert _turning([(60, half)], ("spin", "left", 1, 60)).summary() == "turn_around (left)"
+    # Standing after a turn, facing away, read as more turning: it turned nothing, so it is no second turn.
+    after = _turning([(60, half), (30, 0.0)], ("turn_around", "left", 1, 60), ("spin", "left", 1, 30))
+    assert after.summary() == "turn_around (left)"
+    # A turn label on a behaviour that does not turn joins its neighbour; alone, it is standing.
+    assert _turning([(60, 0.0)], ("sit", "", 1, 40), ("spin", "right", 1, 30)).summary() == "sit"
+    assert _turning([(60, 0.0)], ("spin", "right", 1, 60)).calls == ()
 
 
 def test_standing_still_shows_nothing():
