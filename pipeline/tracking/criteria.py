@@ -57,7 +57,7 @@ class FeasibilityLimits:
     min_flight_s: float = 0.1  # all feet off the floor this long is a flight phase
     # ... judged only where its lowest foot rises this high above standing: an extracted planted foot reads up to
     # 4 cm high (99th percentile; 6 cm at the 99.9th), so lower "flights" are the extraction's noise, not evidence
-    # that the robot left the floor (calibration seed 5: good clips' false flights 3.1-4.9 cm, hovering 9-17 cm;
+    # that the robot left the floor (calibration seed 5: good clips' false flights 3.1-4.1 cm, hovering 9-17 cm;
     # bench/README.md, "A flight the extraction can see").
     flight_clearance_m: float = 0.06
     ballistic_tolerance_m_s2: float = 3.0  # a flight's mean vertical acceleration may differ from -g by this
