@@ -79,11 +79,12 @@ class Recogniser:
         return (features - self.mean) / self.std
 
     def probabilities(self, motion: Motion) -> FrameProbabilities:
-        x = torch.from_numpy(self.normalise(trajectory_features(motion)))[None]
+        m = resample(motion, FEATURE_FPS)  # once: trajectory_features' own resampling is then a no-op
+        x = torch.from_numpy(self.normalise(trajectory_features(m)))[None]
         with torch.no_grad():
             logits = self.net(x)
         behaviour, lateral, count = (torch.softmax(t[0].float(), dim=-1).numpy() for t in logits)
-        return FrameProbabilities(behaviour, lateral, count, heading=heading(resample(motion, FEATURE_FPS)))
+        return FrameProbabilities(behaviour, lateral, count, heading=heading(m))
 
     def save(self, path: Path, recipe: str) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
