@@ -69,6 +69,14 @@ def test_a_turn_is_the_one_the_heading_shows():
     assert _turning([(60, 0.0)], ("spin", "right", 1, 60)).calls == ()
 
 
+def test_a_half_turn_does_not_pass_for_the_spin_asked_and_a_full_one_does():
+    half, full = np.pi, 2 * np.pi
+    asked = Proposal.written("spin around to the left")
+    assert alignment_gate(asked, _turning([(60, full)], ("spin", "left", 1, 60))).passed
+    decision = alignment_gate(asked, _turning([(60, half)], ("spin", "left", 1, 60)))
+    assert not decision.passed and "saw turn_around (left)" in decision.reason
+
+
 def test_standing_still_shows_nothing():
     assert _seen().calls == () and _seen().summary() == "standing still"
 
