@@ -5,7 +5,10 @@ Runs shorter than ``MIN_RUN_S`` are transitions or flicker: each joins the neigh
 likely over its frames. A run read as a turning behaviour (``Behaviour.turn``) is checked against the heading
 the trajectory shows over it, the extraction's most accurate quantity: it becomes the turn nearest to how far
 the robot turned, or, turned less than half the smallest, a transition that joins its neighbour (a robot
-standing after a turn, facing away with a leg misplaced, reads to the network as more turning). Standing is not
+standing after a turn, facing away with a leg misplaced, reads to the network as more turning). A run read as a
+gait (``Behaviour.gait``) is checked the same way against the root's net travel over it, which the extraction
+measures to a centimetre: it travels less than half the shortest travel a prompt can ask, so it is in place, or
+it is the travelling gait whose direction is nearest (a side-step's direction read from it too). Standing is not
 a behaviour; two runs of one behaviour with only standing between them read as one call (the prompt's side is
 compared the same way, ``pipeline.alignment.gate``).
 """
@@ -19,12 +22,17 @@ import numpy as np
 from pipeline.alignment.corpus import COUNTS, LABELS, LATERAL, STAND
 from pipeline.alignment.recogniser import FrameProbabilities
 from pipeline.prompts.proposal import BehaviourCall, Proposal
-from pipeline.prompts.vocabulary import BY_NAME
+from pipeline.prompts.vocabulary import AMPLITUDES, BY_NAME
 
 MIN_RUN_S = 0.4
 STAND_LABEL = LABELS.index(STAND)
 TURNS = {LABELS.index(b.name): b.turn for b in BY_NAME.values() if b.turn > 0}  # label → how far it turns (rad)
 NOT_A_TURN = -1  # a run read as a turn whose heading did not turn: it joins a neighbour
+# label → the direction one repetition carries it (unit, forward and left); in-place gaits have none.
+TRAVELS = {LABELS.index(b.name): np.array(b.travel) / np.hypot(*b.travel) for b in BY_NAME.values() if any(b.travel)}
+IN_PLACE = [LABELS.index(b.name) for b in BY_NAME.values() if b.gait and not any(b.travel)]
+# Half the shortest travel a prompt can ask (its gentlest amplitude, once): a gait that travels less is in place.
+MIN_TRAVEL_M = min(np.hypot(*b.travel) for b in BY_NAME.values() if any(b.travel)) * min(AMPLITUDES.values()) / 2
 
 
 @dataclass(frozen=True)
@@ -100,6 +108,45 @@ def _check_turns(runs: list[list[int]], behaviour: np.ndarray, heading: np.ndarr
     return runs
 
 
+def net_travel(position: np.ndarray, heading: np.ndarray, start: int, end: int) -> np.ndarray:
+    """(2,) how far the root went over frames [start, end): forward and to the left of its heading at the start."""
+    dx, dy = position[end - 1] - position[start]
+    c, s = np.cos(heading[start]), np.sin(heading[start])
+    return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+
+def _check_travel(
+    runs: list[list[int]], behaviour: np.ndarray, position: np.ndarray, heading: np.ndarray, fps: float
+) -> list[list[int]]:
+    """Each run read as a gait becomes the one its net travel shows: in place (the in-place gait the network finds
+    more likely over it, if it read a travelling one) or the travelling gait whose direction is nearest."""
+    for run in runs:
+        label, s, e = run
+        if label not in TRAVELS and label not in IN_PLACE:
+            continue
+        went = net_travel(position, heading, s, e)
+        if np.hypot(*went) < MIN_TRAVEL_M:
+            if label in TRAVELS:
+                run[0] = max(IN_PLACE, key=lambda n: behaviour[s:e, n].mean())
+        else:
+            # a side-step's direction is either way along its axis
+            run[0] = max(TRAVELS, key=lambda n: abs(TRAVELS[n] @ went) if TRAVELS[n][1] else TRAVELS[n] @ went)
+    # A walk steps in place as it sets off and as it stops: stepping in place for less than any in-place call a
+    # prompt can ask, beside a walk, is that walk's (the walk the network finds more likely over it).
+    shortest = round(min(BehaviourCall(LABELS[n], tempo="quickly").seconds() for n in IN_PLACE) * fps)
+    while short := [
+        (i, walks)
+        for i, (label, s, e) in enumerate(runs)
+        if label in IN_PLACE
+        and e - s < shortest
+        and (walks := [runs[j][0] for j in (i - 1, i + 1) if 0 <= j < len(runs) and runs[j][0] in TRAVELS])
+    ]:
+        i, walks = short[0]
+        _, s, e = runs[i]
+        runs[i][0] = max(walks, key=lambda n: behaviour[s:e, n].mean())
+    return _merge_equal(runs)
+
+
 def _merge_equal(runs: list[list[int]]) -> list[list[int]]:
     merged: list[list[int]] = []
     for label, s, e in runs:
@@ -115,12 +162,17 @@ def decode(p: FrameProbabilities) -> Recognition:
     runs = _absorb_short(_runs(labels), p.behaviour, max(1, round(MIN_RUN_S * p.fps)))
     if p.heading is not None:
         runs = _check_turns(runs, p.behaviour, p.heading)
+    measured = p.heading is not None and p.position is not None
+    if measured:
+        runs = _check_travel(runs, p.behaviour, p.position, p.heading, p.fps)
     moving = _merge_equal([r for r in runs if r[0] != STAND_LABEL])
     calls = []
     for label, s, e in moving:
         name = LABELS[label]
         b = BY_NAME[name]
         lateral = LATERAL[1 + int(p.lateral[s:e, 1:].mean(axis=0).argmax())] if (b.sided or b.directed) else ""
+        if measured and b.directed and label in TRAVELS:
+            lateral = "left" if net_travel(p.position, p.heading, s, e)[1] > 0 else "right"
         reps = COUNTS[int(p.count[s:e].mean(axis=0).argmax())] if b.repeatable else 1
         call = BehaviourCall(
             name, side=lateral if b.sided else "", direction=lateral if b.directed else "", repetitions=reps

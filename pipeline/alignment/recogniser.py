@@ -65,6 +65,7 @@ class FrameProbabilities:
     count: np.ndarray  # (T, len(COUNTS))
     fps: float = FEATURE_FPS
     heading: np.ndarray | None = None  # (T,) the trajectory's heading (rad, unwrapped), not the network's
+    position: np.ndarray | None = None  # (T, 2) the root's place on the floor (m), the trajectory's too
 
 
 class Recogniser:
@@ -84,7 +85,7 @@ class Recogniser:
         with torch.no_grad():
             logits = self.net(x)
         behaviour, lateral, count = (torch.softmax(t[0].float(), dim=-1).numpy() for t in logits)
-        return FrameProbabilities(behaviour, lateral, count, heading=heading(m))
+        return FrameProbabilities(behaviour, lateral, count, heading=heading(m), position=m.root_pos[:, :2])
 
     def save(self, path: Path, recipe: str) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -35,6 +35,12 @@ class Behaviour:
     # How far it turns the robot's heading (rad): the choreographer turns it this far, and the alignment gate
     # checks a recognised turn against the heading the extraction measured.
     turn: float = 0.0
+    # Steps its feet in a gait, in place or travelling: the alignment gate checks a recognised gait against the
+    # travel the extraction measured.
+    gait: bool = False
+    # How far one repetition carries the robot at amplitude 1 (m, forward and to its left; a side-step's
+    # toward its direction): the choreographer walks it this far, the alignment gate reads the direction.
+    travel: tuple[float, float] = (0.0, 0.0)
 
 
 VOCABULARY: tuple[Behaviour, ...] = (
@@ -232,6 +238,7 @@ VOCABULARY: tuple[Behaviour, ...] = (
         3.0,
         ("march", "step in place"),
         repeatable=True,
+        gait=True,
     ),
     Behaviour(
         "back_up",
@@ -241,6 +248,8 @@ VOCABULARY: tuple[Behaviour, ...] = (
         3.0,
         ("back up", "backward", "back away", "step back"),
         repeatable=True,
+        gait=True,
+        travel=(-0.25, 0.0),
     ),
     Behaviour(
         "side_step",
@@ -251,6 +260,8 @@ VOCABULARY: tuple[Behaviour, ...] = (
         ("side-step", "side step", "sidestep", "step sideways"),
         directed=True,
         repeatable=True,
+        gait=True,
+        travel=(0.0, 0.18),
     ),
     Behaviour(
         "walk_forward",
@@ -260,6 +271,8 @@ VOCABULARY: tuple[Behaviour, ...] = (
         3.0,
         ("walk", "come here", "step forward"),
         repeatable=True,
+        gait=True,
+        travel=(0.35, 0.0),
     ),
     Behaviour(
         "rear_up",
@@ -375,6 +388,7 @@ VOCABULARY: tuple[Behaviour, ...] = (
         3.0,
         ("trot", "jog"),
         repeatable=True,
+        gait=True,
     ),
     Behaviour(
         "twist",

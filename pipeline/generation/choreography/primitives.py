@@ -250,25 +250,15 @@ def _turn(s, u, a, c):
     s.gait(TROT_PAIRS, period_s=0.5, height=0.06 * min(a, 1.2))
 
 
-def _walk(s, u, a, distance: tuple[float, float]) -> None:
-    progress = smoothstep((u - 0.1) / 0.7)
-    s.travel[:, 0], s.travel[:, 1] = distance[0] * a * progress, distance[1] * a * progress
-    s.gait(TROT_PAIRS, period_s=0.5, height=0.06)
-
-
 @primitive("walk_forward")
-def _walk_forward(s, u, a, c):
-    _walk(s, u, a, (0.35 * c.repetitions, 0.0))
-
-
 @primitive("back_up")
-def _back_up(s, u, a, c):
-    _walk(s, u, a, (-0.25 * c.repetitions, 0.0))
-
-
 @primitive("side_step")
-def _side_step(s, u, a, c):
-    _walk(s, u, a, (0.0, _dir(c) * 0.18 * c.repetitions))
+def _walk(s, u, a, c):
+    forward, left = c.behaviour.travel
+    sign = _dir(c) if c.behaviour.directed else 1.0
+    progress = smoothstep((u - 0.1) / 0.7) * a * c.repetitions
+    s.travel[:, 0], s.travel[:, 1] = forward * progress, sign * left * progress
+    s.gait(TROT_PAIRS, period_s=0.5, height=0.06)
 
 
 @primitive("march")

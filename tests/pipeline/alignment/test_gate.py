@@ -77,6 +77,43 @@ def test_a_half_turn_does_not_pass_for_the_spin_asked_and_a_full_one_does():
     assert not decision.passed and "saw turn_around (left)" in decision.reason
 
 
+def _travelling(travel: list[tuple[int, float, float]], heading: float, *runs, second: str = "trot_in_place"):
+    """``runs`` between standing, the root going (forward, left) metres of a heading of ``heading`` rad over
+    each (frames, forward, left) in turn; the network's second choice everywhere is ``second``."""
+    p = _frames((STAND, "", 1, 15), *runs, (STAND, "", 1, 15))
+    b = p.behaviour.copy()
+    b[:, LABELS.index(second)] += 0.1
+    p = replace(p, behaviour=b / b.sum(1, keepdims=True))
+    local = np.concatenate([np.zeros((15, 2)), *(np.tile([f / n, l / n], (n, 1)) for n, f, l in travel)])
+    local = np.concatenate([local, np.zeros((len(p.behaviour) - len(local), 2))])
+    c, s = np.cos(heading), np.sin(heading)
+    steps = local @ np.array([[c, s], [-s, c]])  # rows: forward and left on the floor
+    return decode(replace(p, heading=np.full(len(steps), heading), position=np.cumsum(steps, axis=0)))
+
+
+def test_a_gait_is_the_one_the_travel_shows():
+    """The network's gait label is checked against how far, and which way, the trajectory went over it."""
+    for facing in (0.0, 2.0):  # the same whichever way the robot faces
+        # Stepping in place that walked 25 cm forward is a walk; one that went 15 cm left is a side-step left.
+        assert _travelling([(60, 0.25, 0.0)], facing, ("trot_in_place", "", 1, 60)).summary() == "walk_forward (×1)"
+        side = _travelling([(60, 0.0, 0.15)], facing, ("side_step", "right", 1, 60))
+        assert side.summary() == "side_step (left, ×1)"
+        assert _travelling([(60, -0.2, 0.02)], facing, ("march", "", 1, 60)).summary() == "back_up (×1)"
+        # A walk that stayed within a few centimetres stepped in place: the in-place gait the network prefers.
+        assert _travelling([(60, 0.03, 0.0)], facing, ("walk_forward", "", 1, 60)).summary() == "trot_in_place (×1)"
+        marched = _travelling([(60, 0.03, 0.0)], facing, ("walk_forward", "", 1, 60), second="march")
+        assert marched.summary() == "march (×1)"
+        # What is not a gait is left alone, however far the root went.
+        assert _travelling([(60, 0.3, 0.0)], facing, ("sway", "", 2, 60)).summary() == "sway (×2)"
+
+
+def test_a_walk_that_stepped_in_place_does_not_pass_for_the_walk_asked():
+    asked = Proposal.written("walk forward")
+    assert alignment_gate(asked, _travelling([(60, 0.3, 0.0)], 0.0, ("trot_in_place", "", 1, 60))).passed
+    decision = alignment_gate(asked, _travelling([(60, 0.01, 0.0)], 0.0, ("walk_forward", "", 1, 60)))
+    assert not decision.passed and "saw trot_in_place" in decision.reason
+
+
 def test_standing_still_shows_nothing():
     assert _seen().calls == () and _seen().summary() == "standing still"
 

@@ -56,6 +56,9 @@ def test_training_resumes_where_it_stopped_and_refuses_other_settings(corpus, tm
     rec = Recogniser.load(path)
     p = rec.probabilities(clips[0][0])
     assert p.behaviour.shape[0] == len(clips[0][1].behaviour) and np.allclose(p.behaviour.sum(1), 1.0, atol=1e-4)
+    # the trajectory's own heading and floor position ride along, for the turn and travel checks
+    assert p.heading.shape == (len(p.behaviour),) and p.position.shape == (len(p.behaviour), 2)
+    assert np.allclose(p.position[0], clips[0][0].root_pos[0, :2])
     assert rec.robot == "go2" and all(
         v.dtype == torch.float16 for v in torch.load(path, weights_only=True)["state_dict"].values()
     )
@@ -110,6 +113,7 @@ HELD_OUT = [
     ("nod three times", "nod three times, then sit down"),
     ("spin to the right, then bow", "spin to the left, then bow"),
     ("walk forward, then lie down", "lie down, then walk forward"),
+    ("side-step to the left twice", "side-step to the right twice"),
 ]
 
 
