@@ -84,7 +84,7 @@ def _travelling(travel: list[tuple[int, float, float]], heading: float, *runs, s
     b = p.behaviour.copy()
     b[:, LABELS.index(second)] += 0.1
     p = replace(p, behaviour=b / b.sum(1, keepdims=True))
-    local = np.concatenate([np.zeros((15, 2)), *(np.tile([f / n, l / n], (n, 1)) for n, f, l in travel)])
+    local = np.concatenate([np.zeros((15, 2)), *(np.tile([f / n, left / n], (n, 1)) for n, f, left in travel)])
     local = np.concatenate([local, np.zeros((len(p.behaviour) - len(local), 2))])
     c, s = np.cos(heading), np.sin(heading)
     steps = local @ np.array([[c, s], [-s, c]])  # rows: forward and left on the floor
