@@ -107,6 +107,15 @@ def test_a_gait_is_the_one_the_travel_shows():
         assert _travelling([(60, 0.3, 0.0)], facing, ("sway", "", 2, 60)).summary() == "sway (×2)"
 
 
+def test_stepping_in_place_as_a_walk_stops_is_the_walk_and_a_trot_after_it_is_a_trot():
+    # The shortest in-place call a prompt can ask is 2.1 s ("quickly", 52 frames at 25 fps).
+    stopping = [(60, 0.3, 0.0), (30, 0.0, 0.0)]
+    walk = ("walk_forward", "", 1, 60)
+    assert _travelling(stopping, 0.0, walk, ("trot_in_place", "", 1, 30)).summary() == "walk_forward (×1)"
+    trot = _travelling([(60, 0.3, 0.0), (70, 0.0, 0.0)], 0.0, walk, ("trot_in_place", "", 1, 70))
+    assert trot.summary() == "walk_forward (×1), then trot_in_place (×1)"
+
+
 def test_a_walk_that_stepped_in_place_does_not_pass_for_the_walk_asked():
     asked = Proposal.written("walk forward")
     assert alignment_gate(asked, _travelling([(60, 0.3, 0.0)], 0.0, ("trot_in_place", "", 1, 60))).passed
