@@ -15,6 +15,7 @@ compared the same way, ``pipeline.alignment.gate``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,13 +76,21 @@ def _runs(labels: np.ndarray) -> list[list[int]]:
     return [[int(labels[s]), int(s), int(e)] for s, e in zip(starts, ends, strict=True)]
 
 
+def _neighbours(runs: list[list[int]], i: int, among: Callable[[int], bool]) -> list[int]:
+    """The labels of run ``i``'s neighbours that ``among`` admits."""
+    return [runs[j][0] for j in (i - 1, i + 1) if 0 <= j < len(runs) and among(runs[j][0])]
+
+
+def _likeliest(labels: list[int], behaviour: np.ndarray, s: int, e: int, default: int = STAND_LABEL) -> int:
+    """Of ``labels``, the one the network finds more likely over frames [s, e)."""
+    return max(labels, key=lambda n: behaviour[s:e, n].mean(), default=default)
+
+
 def _join_neighbour(runs: list[list[int]], i: int, behaviour: np.ndarray) -> list[list[int]]:
     """Run ``i`` relabelled as the neighbour the network finds more likely over its frames, then merged (one
     that is alone becomes standing)."""
     _, s, e = runs[i]
-    neighbours = [j for j in (i - 1, i + 1) if 0 <= j < len(runs) and runs[j][0] != NOT_A_TURN]
-    label = max((runs[j][0] for j in neighbours), key=lambda n: behaviour[s:e, n].mean(), default=STAND_LABEL)
-    runs[i][0] = label
+    runs[i][0] = _likeliest(_neighbours(runs, i, lambda n: n != NOT_A_TURN), behaviour, s, e)
     return _merge_equal(runs)
 
 
@@ -127,23 +136,20 @@ def _check_travel(
         went = net_travel(position, heading, s, e)
         if np.hypot(*went) < MIN_TRAVEL_M:
             if label in TRAVELS:
-                run[0] = max(IN_PLACE, key=lambda n: behaviour[s:e, n].mean())
+                run[0] = _likeliest(IN_PLACE, behaviour, s, e)
         else:
             # a side-step's direction is either way along its axis
             run[0] = max(TRAVELS, key=lambda n: abs(TRAVELS[n] @ went) if TRAVELS[n][1] else TRAVELS[n] @ went)
     # A walk steps in place as it sets off and as it stops: stepping in place for less than any in-place call a
     # prompt can ask, beside a walk, is that walk's (the walk the network finds more likely over it).
     shortest = round(min(BehaviourCall(LABELS[n], tempo="quickly").seconds() for n in IN_PLACE) * fps)
-    while short := [
-        (i, walks)
-        for i, (label, s, e) in enumerate(runs)
-        if label in IN_PLACE
-        and e - s < shortest
-        and (walks := [runs[j][0] for j in (i - 1, i + 1) if 0 <= j < len(runs) and runs[j][0] in TRAVELS])
-    ]:
-        i, walks = short[0]
-        _, s, e = runs[i]
-        runs[i][0] = max(walks, key=lambda n: behaviour[s:e, n].mean())
+
+    def walks(i: int) -> list[int]:
+        return _neighbours(runs, i, lambda n: n in TRAVELS)
+
+    while short := [i for i, (label, s, e) in enumerate(runs) if label in IN_PLACE and e - s < shortest and walks(i)]:
+        _, s, e = runs[short[0]]
+        runs[short[0]][0] = _likeliest(walks(short[0]), behaviour, s, e)
     return _merge_equal(runs)
 
 
