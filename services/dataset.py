@@ -17,9 +17,11 @@ import fcntl
 import json
 import os
 import tempfile
+import time
 from collections import Counter
 from collections.abc import Iterable
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,7 @@ from workers.artifacts import motion_key
 
 FORMAT = "unimo.dataset/1"
 JSON_COLUMNS = "unimo.json_columns"  # index metadata: the columns that hold JSON text of nested values
+SETTLED_NS = 100_000_000  # 0.1 s: well past a file system's timestamp tick
 STATE_LAYOUT = "root_pos xyz (3), root_quat w x y z (4), joints FL FR RL RR x (hip, thigh, calf) (12)"
 
 
@@ -53,6 +56,7 @@ class DatasetStore:
         self.root = Path(root)
         self.fps = fps
         self._cached: tuple[int, pa.Table] | None = None  # (index mtime, index)
+        self._delta: tuple[tuple[int, int, int], _Delta] | None = None  # (index, rows, motions mtimes), delta
         for sub in ("motions", "rows", "meta"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -137,11 +141,9 @@ class DatasetStore:
             tmp.replace(self.root / "index.parquet")
             info = {
                 "format": FORMAT,
-                "robots": dict(Counter(str(r.get("robot", "go2")) for r in rows)),  # older rows: go2
                 "fps": self.fps,
                 "state_layout": STATE_LAYOUT,
-                "count": len(rows),
-                "total_seconds": sum(float(r.get("duration", 0.0)) for r in rows),
+                **_summary(rows),
                 "updated_at": datetime.now(UTC).isoformat(),
             }
             tmp_info = self.root / "meta" / "info.json.tmp"
@@ -150,14 +152,18 @@ class DatasetStore:
             return len(rows)
 
     def page(self, after: int | None, limit: int) -> tuple[list[dict[str, Any]], int | None]:
-        """Index rows with motion ids above ``after`` (as of the index's last refresh), and the cursor of the
-        next page. Read from index.parquet, kept in memory until it changes: no row file is opened."""
+        """Index rows with motion ids above ``after``, and the cursor of the next page. Read from index.parquet,
+        kept in memory until it changes, and brought up to date with the entries written or removed since its
+        last refresh: a motion is listed as soon as it is accepted, and only the new rows' files are opened."""
         table = self._index()
+        delta = self._since_refresh(table)
+        if delta.removed:
+            table = table.filter(~pc.field("motion_id").isin(sorted(delta.removed)))
         if after is not None:
             table = table.filter(pc.field("motion_id") > after)
-        rows = table.slice(0, limit + 1).to_pylist()
-        nested = json.loads((table.schema.metadata or {}).get(JSON_COLUMNS.encode(), b"[]"))
-        rows = [{k: (json.loads(v) if k in nested and isinstance(v, str) else v) for k, v in r.items()} for r in rows]
+        rows = _decoded(table.slice(0, limit + 1))
+        rows += [r for r in delta.added if after is None or r["motion_id"] > after]
+        rows = sorted(rows, key=lambda r: r["motion_id"])[: limit + 1]
         more = len(rows) > limit
         rows = rows[:limit]
         return rows, (rows[-1]["motion_id"] if more and rows else None)
@@ -171,8 +177,67 @@ class DatasetStore:
             self._cached = (stamp, pq.read_table(path))
         return self._cached[1]
 
+    def _since_refresh(self, table: pa.Table) -> _Delta:
+        """What changed since ``table`` (the index) was built: rows written (a row is written after its motion,
+        so its entry is whole) and indexed motions whose file is gone. Recomputed only when a folder changes."""
+        assert self._cached is not None  # _index() came first
+        stamp = (self._cached[0], *((self.root / sub).stat().st_mtime_ns for sub in ("rows", "motions")))
+        if self._delta is None or self._delta[0] != stamp:
+            indexed = set(table.column("motion_id").to_pylist())
+            rows = {int(p.stem[1:]) for p in (self.root / "rows").glob("m*.json")}
+            added = [row for i in sorted(rows - indexed) if (row := self._read_row(i)) is not None]
+            delta = _Delta(added, indexed - set(self.motion_ids()))
+            # A folder's mtime ticks coarsely: a change in the tick just listed would not move it, so a listing
+            # that close to the last change is not kept.
+            if time.time_ns() - max(stamp[1:]) < SETTLED_NS:
+                return delta
+            self._delta = (stamp, delta)
+        return self._delta[1]
+
+    def _read_row(self, motion_id: int) -> dict[str, Any] | None:
+        try:
+            return json.loads(self._row_path(motion_id).read_text())
+        except FileNotFoundError:
+            return None  # removed since the folder was listed
+
     def info(self) -> dict[str, Any]:
+        """The dataset's format and totals, as of now (the index's figures with the entries since its refresh)."""
         path = self.root / "meta" / "info.json"
         if not path.exists():
             self.refresh_index()
-        return json.loads(path.read_text())
+        info = json.loads(path.read_text())
+        table = self._index()
+        delta = self._since_refresh(table)
+        if not delta.added and not delta.removed:
+            return info
+        gone = _decoded(table.filter(pc.field("motion_id").isin(sorted(delta.removed)))) if delta.removed else []
+        added, removed = _summary(delta.added), _summary(gone)
+        robots = Counter(info["robots"]) + Counter(added["robots"])
+        robots.subtract(removed["robots"])
+        return info | {
+            "robots": {k: n for k, n in robots.items() if n > 0},
+            "count": info["count"] + added["count"] - removed["count"],
+            "total_seconds": info["total_seconds"] + added["total_seconds"] - removed["total_seconds"],
+        }
+
+
+@dataclass(frozen=True)
+class _Delta:
+    added: list[dict[str, Any]]  # rows written since the index's refresh, by motion id
+    removed: set[int]  # indexed motions removed since
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The totals info.json carries for ``rows``."""
+    return {
+        "robots": dict(Counter(str(r.get("robot") or "go2") for r in rows)),  # older rows: go2
+        "count": len(rows),
+        "total_seconds": sum(float(r.get("duration") or 0.0) for r in rows),
+    }
+
+
+def _decoded(table: pa.Table) -> list[dict[str, Any]]:
+    """Index rows as written: the nested values the index holds as JSON text, parsed."""
+    nested = json.loads((table.schema.metadata or {}).get(JSON_COLUMNS.encode(), b"[]"))
+    rows = table.to_pylist()
+    return [{k: (json.loads(v) if k in nested and isinstance(v, str) else v) for k, v in r.items()} for r in rows]

@@ -1,5 +1,5 @@
-"""The dataset manifest: format information and the accepted motions' index rows (as of the index's last
-refresh: the dispatcher refreshes it every few seconds while it accepts motions)."""
+"""The dataset manifest: format information and the accepted motions' index rows, each listed as soon as it
+is accepted (the index, refreshed every few seconds while motions are accepted, plus the entries since)."""
 
 from __future__ import annotations
 

@@ -55,6 +55,26 @@ def test_dataset_writes_each_motion_once_and_indexes_it(tmp_path):
     assert info["count"] == 1 and info["fps"] == 50.0 and "w x y z" in info["state_layout"]
 
 
+def test_the_manifest_lists_an_entry_as_soon_as_it_is_written_and_drops_one_removed(tmp_path):
+    ds = DatasetStore(tmp_path / "ds")
+    for i in (1, 2):
+        ds.write(i, _motion(), {"prompt": f"p{i}", "duration": 0.1, "robot": "go2"})
+    ds.refresh_index()
+    assert [r["motion_id"] for r in ds.page(None, 10)[0]] == [1, 2]  # the index is read and kept
+    ds.write(3, _motion(), {"prompt": "p3", "duration": 0.2, "metrics": {"sem": 0.5}, "robot": "a1"})
+    ds.remove(1)  # no refresh since
+    rows, cursor = ds.page(None, 1)
+    assert [r["motion_id"] for r in rows] == [2] and cursor == 2
+    rows, cursor = ds.page(2, 10)
+    assert rows[0]["motion_id"] == 3 and rows[0]["metrics"] == {"sem": 0.5} and cursor is None
+    info = ds.info()
+    assert info["count"] == 2 and info["robots"] == {"go2": 1, "a1": 1}
+    assert info["total_seconds"] == pytest.approx(0.3)
+    ds.refresh_index()
+    assert [r["motion_id"] for r in ds.page(None, 10)[0]] == [2, 3]
+    assert {k: ds.info()[k] for k in ("count", "robots")} == {k: info[k] for k in ("count", "robots")}
+
+
 def test_racing_writers_leave_one_copy(tmp_path):
     ds = DatasetStore(tmp_path / "ds")
     results = []
