@@ -6,10 +6,12 @@ import json
 import subprocess
 import sys
 
+import click
 import numpy as np
+import typer
 from typer.testing import CliRunner
 
-from api.cli.main import app
+from api.cli.main import COMMANDS, app, help_text
 from pipeline.motion.formats import read_motions
 from tests.conftest import MOCAP_DIR, REPO
 
@@ -65,14 +67,23 @@ def test_the_installed_entry_point_runs():
     assert "pace1" in result.stdout
 
 
-def test_a_control_command_starts_without_the_pipelines_imports():
-    """A command's module loads when it runs: `unimo status` does not pay torch's, MuJoCo's and Warp's imports,
-    which only the pipeline's commands need."""
+def test_the_command_list_and_a_control_command_start_without_the_pipelines_imports():
+    """A command's module loads when it runs: `unimo --help` and `unimo status` do not pay torch's, MuJoCo's,
+    Warp's and Ray's imports, which only the pipeline's commands need."""
     code = (
         "import sys; from typer.testing import CliRunner; from api.cli.main import app;"
+        "listing = CliRunner().invoke(app, ['--help']); assert listing.exit_code == 0, listing.output;"
+        "print(all(name in listing.output for name in ('tracker', 'generate-finetune-set', 'apikey')));"
+        "print(sorted({'torch', 'mujoco', 'warp', 'ray'} & set(sys.modules)));"
         "result = CliRunner().invoke(app, ['status', '--help']); assert result.exit_code == 0, result.output;"
         "print(sorted({'torch', 'mujoco', 'warp'} & set(sys.modules)))"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert done.stdout.strip().splitlines()[-3:] == ["True", "[]", "[]"]
+
+
+def test_the_command_list_says_what_each_commands_own_help_says():
+    group = typer.main.get_group(app)
+    for name, (module, attribute) in COMMANDS.items():
+        assert help_text(module, attribute) == group.get_command(click.Context(group), name).help, name
