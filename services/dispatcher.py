@@ -381,11 +381,18 @@ class Dispatcher:
                 self.in_flight.pop(ref, None)
 
     def _enforce_deadlines(self) -> None:
-        """A try unfinished ``max_duration_s`` after its submission (queueing included) is stopped and fails."""
+        """A try that has run ``max_duration_s`` is stopped and fails; its wait to start (behind other tries, or
+        for its worker) does not count. Only tries submitted longer ago than their limit are asked about."""
         now = time.monotonic()
-        for ref, item in list(self.in_flight.items()):
-            limit = self.specs[item.stage].max_duration_s
-            if now - item.started > limit:
+
+        def limit_of(item: _InFlight) -> float:
+            return self.specs[item.stage].max_duration_s
+
+        due = [ref for ref, item in self.in_flight.items() if now - item.started > limit_of(item)]
+        for ref, ran in self.runner.running_s(due).items():
+            item = self.in_flight[ref]
+            limit = limit_of(item)
+            if ran > limit:
                 self.runner.stop(ref)
                 del self.in_flight[ref]
                 self._unrecorded.append((item, f"DeadlineExceeded: {item.stage} ran longer than its {limit:g} s limit"))

@@ -132,8 +132,7 @@ class StageSpec:
     resources: dict[str, float] = field(default_factory=dict)
     actors: int = 1  # actor pool size, for class stages
     max_concurrency: int = 1  # tries one actor runs at once (several motions per GPU)
-    # A try not finished this long after its submission fails and is stopped; time spent waiting for a worker or
-    # an actor slot counts (the dispatcher does not see when a queued try starts).
+    # A try that has run this long fails and is stopped; its wait for a worker or an actor slot does not count.
     max_duration_s: float = 3600.0
 
     @property

@@ -5,13 +5,17 @@ from __future__ import annotations
 import os
 import secrets
 import socket
+import time
 from pathlib import Path
 from typing import Any
 
 import ray
+from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
 from pipeline.private_files import write_private
 from workers.contract import StageContext, StageResult, StageSpec
+
+BOARD_TIMEOUT_S = 10.0  # a dispatcher step waits at most this long to hear which tries are running
 
 
 def connect(address: str = "", num_cpus: int | None = None, token_path: Path | None = None) -> None:
@@ -50,8 +54,34 @@ def _finish(result: Any) -> StageResult:
     return result
 
 
+@ray.remote(num_cpus=0)
+class StartBoard:
+    """When each try began to run, by its task id and this actor's clock: a try's time limit counts its run,
+    not its wait for a free worker or actor slot (nor its worker's start)."""
+
+    def __init__(self) -> None:
+        self._started: dict[str, float] = {}
+
+    def started(self, key: str) -> None:
+        self._started.setdefault(key, time.monotonic())
+
+    def running_s(self, keys: list[str]) -> dict[str, float]:
+        """Seconds each of ``keys`` has run; a try not started yet is absent."""
+        now = time.monotonic()
+        return {k: now - self._started[k] for k in keys if k in self._started}
+
+    def forget(self, keys: list[str]) -> None:
+        for key in keys:
+            self._started.pop(key, None)
+
+
+def _begin(board: Any) -> None:
+    board.started.remote(ray.get_runtime_context().get_task_id())
+
+
 @ray.remote(max_retries=0)  # retries belong to the dispatcher, which records every try
-def _run_task(fn: Any, ctx: StageContext) -> StageResult:
+def _run_task(fn: Any, ctx: StageContext, board: Any) -> StageResult:
+    _begin(board)
     return _finish(fn(ctx))
 
 
@@ -62,7 +92,8 @@ class StageActor:
     def __init__(self, cls: type):
         self.stage = cls()
 
-    def run(self, ctx: StageContext) -> StageResult:
+    def run(self, ctx: StageContext, board: Any) -> StageResult:
+        _begin(board)
         return _finish(self.stage(ctx))
 
 
@@ -74,6 +105,13 @@ class StageRunner:
         self._pools: dict[str, list[Any]] = {}
         self._next: dict[str, int] = {}
         self._actor_of: dict[ray.ObjectRef, Any] = {}  # an actor try's ref → the actor running it
+        self._board: Any = None
+
+    def _start_board(self) -> Any:
+        if self._board is None:  # on this node: it lives and dies with the dispatcher that reads it
+            here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+            self._board = StartBoard.options(scheduling_strategy=here).remote()
+        return self._board
 
     def _pool(self, spec: StageSpec) -> list[Any]:
         if spec.stage not in self._pools:
@@ -98,17 +136,30 @@ class StageRunner:
             pool = self._pool(spec)
             actor = pool[self._next[spec.stage] % len(pool)]
             self._next[spec.stage] += 1
-            ref = actor.run.remote(ctx)
+            ref = actor.run.remote(ctx, self._start_board())
             self._actor_of[ref] = actor
             return ref
         options: dict[str, Any] = {"num_cpus": spec.num_cpus, "num_gpus": spec.num_gpus}
         if spec.resources:
             options["resources"] = spec.resources
-        return _run_task.options(**options).remote(spec.fn, ctx)
+        return _run_task.options(**options).remote(spec.fn, ctx, self._start_board())
+
+    def running_s(self, refs: list[ray.ObjectRef]) -> dict[ray.ObjectRef, float]:
+        """Seconds each of ``refs`` has run so far; a try still waiting to start is absent."""
+        if not refs or self._board is None:
+            return {}
+        keys = {ref.task_id().hex(): ref for ref in refs}
+        try:
+            running = ray.get(self._board.running_s.remote(list(keys)), timeout=BOARD_TIMEOUT_S)
+        except ray.exceptions.GetTimeoutError:
+            return {}  # asked again at the next step
+        return {keys[k]: s for k, s in running.items()}
 
     def done(self, ref: ray.ObjectRef) -> None:
         """Forget a finished try."""
         self._actor_of.pop(ref, None)
+        if self._board is not None:
+            self._board.forget.remote([ref.task_id().hex()])
 
     def stop(self, ref: ray.ObjectRef) -> None:
         """Stop a try now: a task's worker process is killed; an actor, since a running actor method cannot
@@ -119,6 +170,7 @@ class StageRunner:
         would spend the try's attempts while the model loads), but holds a try sent to an actor still being
         created until it is ready."""
         actor = self._actor_of.pop(ref, None)
+        self.done(ref)
         if actor is None:
             ray.cancel(ref, force=True)
             return
@@ -132,5 +184,8 @@ class StageRunner:
         for pool in self._pools.values():
             for actor in pool:
                 ray.kill(actor)
+        if self._board is not None:
+            ray.kill(self._board)
+            self._board = None
         self._pools.clear()
         self._actor_of.clear()

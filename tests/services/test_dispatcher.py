@@ -220,8 +220,7 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
 
     beats = tmp_path / "beats"
     beats.mkdir()
-    # A worker's start takes a second or two, several on a loaded 2-core machine: the limit leaves room for it.
-    specs = [replace(SPECS[0], max_duration_s=8.0), *SPECS[1:]]
+    specs = [replace(SPECS[0], max_duration_s=3.0), *SPECS[1:]]
     batch_id = _submit(db, ["forever 1", "forever 2"], {"generating": {"sleep": 600, "heartbeat_dir": str(beats)}})
     dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=2), acceptor=DatasetAcceptor(*stores))
     try:
@@ -231,12 +230,26 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
     with db.session() as s:
         motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
         assert [m.state for m in motions] == ["failed", "failed"]
-        assert all("ran longer than its 8 s limit" in m.reason for m in motions)
-    # Every try that started was stopped, not left running. The limit counts from submission, so on a loaded
-    # machine a retry can reach it while its worker is still starting and never beat: that one has nothing to stop.
-    before = _beating(beats)
+        assert all("ran longer than its 3 s limit" in m.reason for m in motions)
+    before = _beating(beats)  # every try was stopped, not left running
     time.sleep(1.0)
-    assert before and _beating(beats) == before
+    assert len(before) == 4 and _beating(beats) == before
+
+
+def test_a_try_waiting_for_an_actor_slot_is_not_failed_by_its_time_limit(db, ray_local, stores):
+    from dataclasses import replace
+
+    # One actor runs one try at a time: the third of three 1.5-s tries waits 3 s, past the 2.5-s limit, to start.
+    specs = [*SPECS[:2], replace(SPECS[2], actors=1, max_concurrency=1, max_duration_s=2.5)]
+    batch_id = _submit(db, ["one", "two", "three"], {"tracking": {"sleep": 1.5}})
+    dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=1), acceptor=DatasetAcceptor(*stores))
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
+        assert [m.state for m in motions] == ["accepted"] * 3, [m.reason for m in motions]
 
 
 @pytest.mark.parametrize("stage", ["generating", "tracking"], ids=["task", "actor"])
