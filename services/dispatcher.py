@@ -377,7 +377,7 @@ class Dispatcher:
             )
         for run_id, ref in run_ids.items():
             if run_id not in running:
-                self.runner.stop(ref)  # Ray work stops now, actors that held it restart
+                self.runner.stop(ref)  # Ray work stops now; an actor that was running it is replaced
                 self.in_flight.pop(ref, None)
 
     def _enforce_deadlines(self) -> None:

@@ -111,6 +111,7 @@ class StageRunner:
         if self._board is None:  # on this node: it lives and dies with the dispatcher that reads it
             here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
             self._board = StartBoard.options(scheduling_strategy=here).remote()
+            ray.get(self._board.__ray_ready__.remote())  # once up, it answers within BOARD_TIMEOUT_S
         return self._board
 
     def _pool(self, spec: StageSpec) -> list[Any]:
@@ -145,14 +146,18 @@ class StageRunner:
         return _run_task.options(**options).remote(spec.fn, ctx, self._start_board())
 
     def running_s(self, refs: list[ray.ObjectRef]) -> dict[ray.ObjectRef, float]:
-        """Seconds each of ``refs`` has run so far; a try still waiting to start is absent."""
+        """Seconds each of ``refs`` has run so far; a try still waiting to start is absent, and so is every try
+        while the board does not answer (a time limit is then enforced at a later step)."""
+        return self._ask(refs) or {}
+
+    def _ask(self, refs: list[ray.ObjectRef]) -> dict[ray.ObjectRef, float] | None:
         if not refs or self._board is None:
             return {}
         keys = {ref.task_id().hex(): ref for ref in refs}
         try:
             running = ray.get(self._board.running_s.remote(list(keys)), timeout=BOARD_TIMEOUT_S)
         except ray.exceptions.GetTimeoutError:
-            return {}  # asked again at the next step
+            return None
         return {keys[k]: s for k, s in running.items()}
 
     def done(self, ref: ray.ObjectRef) -> None:
@@ -162,19 +167,23 @@ class StageRunner:
             self._board.forget.remote([ref.task_id().hex()])
 
     def stop(self, ref: ray.ObjectRef) -> None:
-        """Stop a try now: a task's worker process is killed; an actor, since a running actor method cannot
-        be interrupted, is killed and replaced by a fresh one (its model loads again), and the actor's other
-        tries fail and are retried.
+        """Stop a try now: a task's worker process is killed. An actor's try still queued is cancelled there;
+        one running, since a running actor method cannot be interrupted, has its actor killed and replaced by a
+        fresh one (its model loads again), and the actor's other running tries fail and are retried.
 
         Replaced rather than restarted in place: Ray fails at once a try sent to a restarting actor (which
         would spend the try's attempts while the model loads), but holds a try sent to an actor still being
         created until it is ready."""
         actor = self._actor_of.pop(ref, None)
+        running = self._ask([ref]) if actor is not None else {}
+        started = running is None or ref in running  # unknown: as if it were running
         self.done(ref)
         if actor is None:
             ray.cancel(ref, force=True)
             return
         ray.cancel(ref)  # a try still queued in the actor never starts
+        if not started:
+            return
         ray.kill(actor, no_restart=True)
         for stage, pool in self._pools.items():
             if actor in pool:

@@ -284,6 +284,38 @@ def test_cancel_stops_the_running_work_of_a_batch(db, ray_local, stores, tmp_pat
         dispatcher.stop()
 
 
+def test_cancelling_tries_queued_in_an_actor_leaves_the_try_it_runs_alone(db, ray_local, stores, tmp_path):
+    from dataclasses import replace
+
+    beats = tmp_path / "beats"
+    beats.mkdir()
+    specs = [*SPECS[:2], replace(SPECS[2], actors=1, max_concurrency=1)]
+    knobs = {"tracking": {"sleep": 10, "heartbeat_dir": str(beats)}}  # long enough for the others to queue
+    dispatcher = Dispatcher(db, specs, stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
+
+    def step_until(done, what: str) -> None:
+        deadline = time.monotonic() + 60
+        while not done():
+            assert time.monotonic() < deadline, what
+            dispatcher.step()
+
+    running = _submit(db, ["first"], knobs)
+    try:
+        step_until(lambda: list(beats.iterdir()), "the first try never started tracking")
+        queued = _submit(db, ["second", "third"], knobs)
+        tracking = lambda: sum(i.stage == "tracking" for i in dispatcher.in_flight.values())  # noqa: E731
+        step_until(lambda: tracking() == 3, "the other two never reached tracking")
+        with db.session() as s:
+            records.cancel_batch(s, queued)
+        assert dispatcher.run(running, timeout_s=60)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        track = s.scalar(select(StageRun).where(StageRun.batch_id == running, StageRun.stage == "tracking"))
+        assert track.state == "succeeded" and track.attempt == 1  # its actor was not killed under it
+    assert len(list(beats.iterdir())) == 1, sorted(p.name for p in beats.iterdir())  # the cancelled never started
+
+
 def test_batches_take_turns_for_free_slots(db, ray_local, stores):
     big = _submit(db, [f"big {i}" for i in range(10)], {"generating": {"sleep": 0.3}})
     small = _submit(db, ["small 1", "small 2"], {"generating": {"sleep": 0.3}})
