@@ -389,6 +389,9 @@ class Dispatcher:
             return self.specs[item.stage].max_duration_s
 
         due = [ref for ref, item in self.in_flight.items() if now - item.started > limit_of(item)]
+        if due:  # one that finished waits to be collected, not stopped
+            finished, _ = ray.wait(due, num_returns=len(due), timeout=0)
+            due = [ref for ref in due if ref not in set(finished)]
         for ref, ran in self.runner.running_s(due).items():
             item = self.in_flight[ref]
             limit = limit_of(item)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
 
+import imageio_ffmpeg
 import pytest
 from typer.testing import CliRunner
 
@@ -40,10 +42,6 @@ def test_data_train_and_extract(tmp_path):
 
 def test_a_video_we_did_not_make_is_extracted_at_its_own_size_and_rate(tmp_path):
     """No metadata beside it: the canonical camera at the video's resolution; or the camera a JSON names."""
-    import subprocess
-
-    import imageio_ffmpeg
-
     clip = tmp_path / "clip"
     assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
     theirs = tmp_path / "theirs.mp4"  # as another video model might hand it over: another size and frame rate
@@ -59,11 +57,16 @@ def test_a_video_we_did_not_make_is_extracted_at_its_own_size_and_rate(tmp_path)
         json.loads((clip / "video.json").read_text())["num_frames"] / 24, abs=0.1
     )
 
+    # The camera a JSON names (the clip's own, at its own size), on the clip's first half second.
     camera = json.loads((clip / "video.json").read_text())["camera"]
     camera_file = tmp_path / "cam.json"
     camera_file.write_text(json.dumps({k: camera[k] for k in ("width", "height", "fovy", "position", "rotation")}))
-    result = runner.invoke(app, ["extract", str(theirs), "--camera", str(camera_file), "-o", str(out)])
+    start = tmp_path / "start.mp4"
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-i", str(clip / "video.mp4"),
+                    "-frames:v", "12", "-c:v", "libx264", str(start)], check=True)  # fmt: skip
+    result = runner.invoke(app, ["extract", str(start), "--camera", str(camera_file), "-o", str(out)])
     assert result.exit_code == 0, result.output
+    assert float(result.stdout.split("reprojection mean")[1].split("px")[0]) < 20, result.stdout
 
 
 def test_extract_of_a_broken_video_or_camera_or_without_a_model_fails_clearly(tmp_path):
@@ -75,7 +78,8 @@ def test_extract_of_a_broken_video_or_camera_or_without_a_model_fails_clearly(tm
     camera.write_text(json.dumps({"width": 832}))
     result = runner.invoke(app, ["extract", str(video), "--camera", str(camera)])
     assert result.exit_code == 1 and "not a camera" in result.stderr
-    clip = tmp_path / "clip"
-    assert runner.invoke(app, ["generate", "nod", "-o", str(clip)]).exit_code == 0
-    result = runner.invoke(app, ["extract", str(clip / "video.mp4"), "--model", str(tmp_path / "none.pt")])
+    readable = tmp_path / "readable.mp4"  # a video that opens, so that the missing model is what fails
+    source = ["-f", "lavfi", "-i", "testsrc=size=64x48:rate=24", "-frames:v", "3"]
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", *source, str(readable)], check=True)
+    result = runner.invoke(app, ["extract", str(readable), "--model", str(tmp_path / "none.pt")])
     assert result.exit_code == 1 and "no keypoint model" in result.stderr

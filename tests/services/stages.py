@@ -32,6 +32,7 @@ class Knobs:
     always_fail: tuple[str, ...] = ()
     kill_first_attempt: tuple[str, ...] = ()
     heartbeat_dir: str = ""  # while it sleeps, a try touches {dir}/{stage}-{motion}-{attempt} every 0.1 s
+    until_file: str = ""  # a heartbeating try stops sleeping once this file exists
 
 
 def _sleep(ctx: StageContext) -> None:
@@ -42,7 +43,7 @@ def _sleep(ctx: StageContext) -> None:
         return
     beat = Path(s.heartbeat_dir) / f"{ctx.stage}-{ctx.motion_id}-{ctx.attempt}"
     end = time.monotonic() + s.sleep
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (s.until_file and Path(s.until_file).exists()):
         beat.touch()
         time.sleep(0.1)
 

@@ -239,6 +239,8 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
 def test_a_try_waiting_for_an_actor_slot_is_not_failed_by_its_time_limit(db, ray_local, stores):
     from dataclasses import replace
 
+    if db.dialect == "postgresql":
+        pytest.skip("the wait is in Ray's queue: one database is enough")
     # One actor runs one try at a time: the third of three 1.5-s tries waits 3 s, past the 2.5-s limit, to start.
     specs = [*SPECS[:2], replace(SPECS[2], actors=1, max_concurrency=1, max_duration_s=2.5)]
     batch_id = _submit(db, ["one", "two", "three"], {"tracking": {"sleep": 1.5}})
@@ -287,10 +289,13 @@ def test_cancel_stops_the_running_work_of_a_batch(db, ray_local, stores, tmp_pat
 def test_cancelling_tries_queued_in_an_actor_leaves_the_try_it_runs_alone(db, ray_local, stores, tmp_path):
     from dataclasses import replace
 
+    if db.dialect == "postgresql":
+        pytest.skip("the queue is Ray's: one database is enough")
     beats = tmp_path / "beats"
     beats.mkdir()
     specs = [*SPECS[:2], replace(SPECS[2], actors=1, max_concurrency=1)]
-    knobs = {"tracking": {"sleep": 10, "heartbeat_dir": str(beats)}}  # long enough for the others to queue
+    release = tmp_path / "release"  # the first try runs until the others are queued behind it and cancelled
+    knobs = {"tracking": {"sleep": 60, "heartbeat_dir": str(beats), "until_file": str(release)}}
     dispatcher = Dispatcher(db, specs, stores[0], _settings(), acceptor=DatasetAcceptor(*stores))
 
     def step_until(done, what: str) -> None:
@@ -307,6 +312,8 @@ def test_cancelling_tries_queued_in_an_actor_leaves_the_try_it_runs_alone(db, ra
         step_until(lambda: tracking() == 3, "the other two never reached tracking")
         with db.session() as s:
             records.cancel_batch(s, queued)
+        step_until(lambda: tracking() == 1, "the cancelled tries were not stopped")
+        release.touch()
         assert dispatcher.run(running, timeout_s=60)
     finally:
         dispatcher.stop()
@@ -317,8 +324,9 @@ def test_cancelling_tries_queued_in_an_actor_leaves_the_try_it_runs_alone(db, ra
 
 
 def test_batches_take_turns_for_free_slots(db, ray_local, stores):
-    big = _submit(db, [f"big {i}" for i in range(10)], {"generating": {"sleep": 0.3}})
-    small = _submit(db, ["small 1", "small 2"], {"generating": {"sleep": 0.3}})
+    # Tries long beside a worker's start-up jitter, so that the slots free up in the order they were taken.
+    big = _submit(db, [f"big {i}" for i in range(10)], {"generating": {"sleep": 1.0}})
+    small = _submit(db, ["small 1", "small 2"], {"generating": {"sleep": 1.0}})
     dispatcher = Dispatcher(db, SPECS[:1], stores[0], _settings(max_in_flight=2))
     try:
         assert dispatcher.run(small, timeout_s=60)
