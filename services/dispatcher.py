@@ -390,8 +390,8 @@ class Dispatcher:
 
         due = [ref for ref, item in self.in_flight.items() if now - item.started > limit_of(item)]
         if due:  # one that finished waits to be collected, not stopped
-            finished, _ = ray.wait(due, num_returns=len(due), timeout=0)
-            due = [ref for ref in due if ref not in set(finished)]
+            finished = set(ray.wait(due, num_returns=len(due), timeout=0)[0])
+            due = [ref for ref in due if ref not in finished]
         for ref, ran in self.runner.running_s(due).items():
             item = self.in_flight[ref]
             limit = limit_of(item)

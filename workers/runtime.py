@@ -156,7 +156,7 @@ class StageRunner:
         keys = {ref.task_id().hex(): ref for ref in refs}
         try:
             running = ray.get(self._board.running_s.remote(list(keys)), timeout=BOARD_TIMEOUT_S)
-        except ray.exceptions.GetTimeoutError:
+        except (ray.exceptions.GetTimeoutError, ray.exceptions.RayActorError):
             return None
         return {keys[k]: s for k, s in running.items()}
 
@@ -169,7 +169,7 @@ class StageRunner:
     def stop(self, ref: ray.ObjectRef) -> None:
         """Stop a try now: a task's worker process is killed. An actor's try still queued is cancelled there;
         one running, since a running actor method cannot be interrupted, has its actor killed and replaced by a
-        fresh one (its model loads again), and the actor's other running tries fail and are retried.
+        fresh one (its model loads again), and the actor's other tries fail and are retried.
 
         Replaced rather than restarted in place: Ray fails at once a try sent to a restarting actor (which
         would spend the try's attempts while the model loads), but holds a try sent to an actor still being
