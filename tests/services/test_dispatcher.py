@@ -34,9 +34,20 @@ def _settings(**overrides) -> Settings:
     return Settings(**(base | overrides))
 
 
-def _dispatcher(db, stores, settings=None, name=None) -> Dispatcher:
+def _dispatcher(db, stores, settings=None, name=None, specs=SPECS) -> Dispatcher:
     acceptor = DatasetAcceptor(*stores)
-    return Dispatcher(db, SPECS, stores[0], settings or _settings(), acceptor=acceptor, name=name)
+    return Dispatcher(db, specs, stores[0], settings or _settings(), acceptor=acceptor, name=name)
+
+
+def _finish(db, stores, specs, batch_id, settings) -> list[Motion]:
+    """Run the batch to its end with these stages; its motions as they ended."""
+    dispatcher = _dispatcher(db, stores, settings, specs=specs)
+    try:
+        assert dispatcher.run(batch_id, timeout_s=120)
+    finally:
+        dispatcher.stop()
+    with db.session() as s:
+        return list(s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all())
 
 
 def _submit(db, texts, stage_settings=None, candidates=1) -> int:
@@ -222,15 +233,9 @@ def test_a_try_past_its_deadline_is_stopped_and_fails(db, ray_local, stores, tmp
     beats.mkdir()
     specs = [replace(SPECS[0], max_duration_s=3.0), *SPECS[1:]]
     batch_id = _submit(db, ["forever 1", "forever 2"], {"generating": {"sleep": 600, "heartbeat_dir": str(beats)}})
-    dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=2), acceptor=DatasetAcceptor(*stores))
-    try:
-        assert dispatcher.run(batch_id, timeout_s=120)
-    finally:
-        dispatcher.stop()
-    with db.session() as s:
-        motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
-        assert [m.state for m in motions] == ["failed", "failed"]
-        assert all("ran longer than its 3 s limit" in m.reason for m in motions)
+    motions = _finish(db, stores, specs, batch_id, _settings(max_attempts=2))
+    assert [m.state for m in motions] == ["failed", "failed"]
+    assert all("ran longer than its 3 s limit" in m.reason for m in motions)
     before = _beating(beats)  # every try was stopped, not left running
     time.sleep(1.0)
     assert len(before) == 4 and _beating(beats) == before
@@ -244,14 +249,8 @@ def test_a_try_waiting_for_an_actor_slot_is_not_failed_by_its_time_limit(db, ray
     # One actor runs one try at a time: the third of three 1.5-s tries waits 3 s, past the 2.5-s limit, to start.
     specs = [*SPECS[:2], replace(SPECS[2], actors=1, max_concurrency=1, max_duration_s=2.5)]
     batch_id = _submit(db, ["one", "two", "three"], {"tracking": {"sleep": 1.5}})
-    dispatcher = Dispatcher(db, specs, stores[0], _settings(max_attempts=1), acceptor=DatasetAcceptor(*stores))
-    try:
-        assert dispatcher.run(batch_id, timeout_s=120)
-    finally:
-        dispatcher.stop()
-    with db.session() as s:
-        motions = s.scalars(select(Motion).where(Motion.batch_id == batch_id)).all()
-        assert [m.state for m in motions] == ["accepted"] * 3, [m.reason for m in motions]
+    motions = _finish(db, stores, specs, batch_id, _settings(max_attempts=1))
+    assert [m.state for m in motions] == ["accepted"] * 3, [m.reason for m in motions]
 
 
 @pytest.mark.parametrize("stage", ["generating", "tracking"], ids=["task", "actor"])
