@@ -94,8 +94,10 @@ class DatasetStore:
 
     def _entry_ids(self) -> set[int]:
         """Motions with a file or a row (a writer that died between the two leaves one of them)."""
-        rows = {int(p.stem[1:]) for p in (self.root / "rows").glob("m*.json")}
-        return set(self.motion_ids()) | rows
+        return set(self.motion_ids()) | self._row_ids()
+
+    def _row_ids(self) -> set[int]:
+        return {int(p.stem[1:]) for p in (self.root / "rows").glob("m*.json")}
 
     def prune(self, keep: Iterable[int]) -> list[int]:
         """Remove entries not in `keep` (accepted ids); returns what was removed."""
@@ -184,8 +186,7 @@ class DatasetStore:
         stamp = (self._cached[0], *((self.root / sub).stat().st_mtime_ns for sub in ("rows", "motions")))
         if self._delta is None or self._delta[0] != stamp:
             indexed = set(table.column("motion_id").to_pylist())
-            rows = {int(p.stem[1:]) for p in (self.root / "rows").glob("m*.json")}
-            added = [row for i in sorted(rows - indexed) if (row := self._read_row(i)) is not None]
+            added = [row for i in sorted(self._row_ids() - indexed) if (row := self._read_row(i)) is not None]
             delta = _Delta(added, indexed - set(self.motion_ids()))
             # A folder's mtime ticks coarsely: a change in the tick just listed would not move it, so a listing
             # that close to the last change is not kept.
