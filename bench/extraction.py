@@ -2,10 +2,14 @@
 MPJPE < 5°, root position < 3 cm):
 
 - clips rendered by the `sim` generator from prompts the keypoint data never used (seed 1000+);
+- fast gaits made by our own code (pipeline/generation/gaits.py: one of each pattern, then again, at random rate,
+  amplitude and turn rate, seeds 2000+), running forward at 0.5–2 m/s: the development set for the poses and
+  speeds a video model's dog reaches, which the choreography does not;
 - the AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) rendered from the
-  canonical camera, each led in from the standing pose over 0.5 s (frame 0 is always the reference).
+  canonical camera; both these sets are led in from the standing pose over 0.5 s (frame 0 is always the reference).
 
-    .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--device cuda]
+    .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--gait-clips 6]
+        [--mocap-clips N] [--device cuda]
         [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N] [--pack N] [--bfloat16]
         [--keep DIR | --clips-from DIR]
 
@@ -14,7 +18,9 @@ without a renderer). Seconds are detection and fit, also given apart; with ``--p
 share of its pack's.
 
 Both sets are rendered in the chosen look of the built-in Go2 (its meshes by default). ``swapped`` is the share of
-frames in view where a left/right leg pair came out exchanged. The variants are the robustness rows: the same clips
+frames in view where a left/right leg pair came out exchanged. ``detect_px`` is the detector's own error, its
+landmarks against the truth's (every landmark, over the frames in view): ``mean_px`` is the fit's residual, which a
+fit can keep small by posing the robot to wrong landmarks. The variants are the robustness rows: the same clips
 after H.264 at 150 kbit/s, with motion blur, on a floor unlike any the keypoint data has (warm brown, no
 reflection), or with the shell's colour shifted towards yellow.
 """
@@ -42,6 +48,7 @@ from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, 
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
+from pipeline.generation.gaits import PATTERNS, GaitSettings, gait_sequence
 from pipeline.generation.video_io import VideoMeta, read_video, write_mp4
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
@@ -49,6 +56,7 @@ from pipeline.motion.formats.ai4animation import read_ai4animation
 from pipeline.motion.resample import resample
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.description import APPEARANCES
+from pipeline.robot.kinematics import ForwardKinematics
 from pipeline.robot.model import load_robot
 
 
@@ -128,21 +136,37 @@ def in_view(robot, motion: Motion, camera) -> np.ndarray:
     """(T,) frames in which every landmark projects inside the image. The walking clips leave the fixed
     view within a second; what is out of view cannot be extracted (screening cuts such clips off), so
     errors are measured over the frames in view."""
-    from pipeline.robot.kinematics import ForwardKinematics
-
     fk = ForwardKinematics(robot, dtype=torch.float64)
     pixels = camera.project_np(fk.landmarks(torch.tensor(motion.states)).numpy())  # (T, K, 2)
     return camera.inside(pixels).all(1)
 
 
+def running_gait(robot, index: int, fps: float = 24.0) -> Motion:
+    """Gait ``index`` of the development set: pattern ``index`` (cycling through them), running forward along its
+    heading from the camera's target."""
+    rng = np.random.default_rng(2000 + index)
+    pattern = list(PATTERNS)[index % len(PATTERNS)]
+    states = gait_sequence(robot, rng, GaitSettings(fps=fps, seconds=2.0, turn_rate=(-1.0, 1.0)), pattern=pattern)
+    heading = rot.np_apply(rot.yaw, states[:, 3:7])
+    step = rng.uniform(0.5, 2.0) / fps
+    states[:, 0] = step * np.cumsum(np.cos(heading))
+    states[:, 1] = step * np.cumsum(np.sin(heading))
+    return Motion(states, fps, name=f"{pattern} {step * fps:.1f} m/s")
+
+
 def film_clips(robot, args, folder: Path) -> list[dict]:
-    """The `sim` clips and the mocap clips filmed into ``folder`` (one folder each), listed in clips.json."""
+    """The `sim`, gait and mocap clips filmed into ``folder`` (one folder each), listed in clips.json."""
     clips = []
     generator = SimGenerator(robot)
     for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
         made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, folder / f"gen{i}")
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"sim: {proposal.text[:48]}", "dir": f"gen{i}", "skip": 0})
+    for i in range(args.gait_clips):
+        motion, lead = with_lead_in(robot, running_gait(robot, i))
+        made = film(robot, motion, robot.canonical_camera, folder / f"gait{i}")
+        degrade_video(made.video, args.variant, made.meta.fps)
+        clips.append({"name": f"gait: {motion.name}", "dir": f"gait{i}", "skip": lead})
     for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
         motion, lead = with_lead_in(robot, resample(read_ai4animation(path), 24.0))
         made = film(robot, motion, robot.canonical_camera, folder / path.stem)
@@ -156,6 +180,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, required=True)
     parser.add_argument("--clips", type=int, default=4)
+    parser.add_argument("--gait-clips", type=int, default=6, help="how many running gaits (our own, seeds 2000+)")
     parser.add_argument("--mocap-clips", type=int, default=None, help="how many mocap clips (default: all)")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--look", choices=APPEARANCES, default=None, help="the Go2's look (default: its description's)")
@@ -188,6 +213,8 @@ def main() -> None:
         seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
         px = result.fit.reprojection_px[seen]
         keep = seen & (np.arange(len(seen)) >= skip)
+        fk = ForwardKinematics(robot, dtype=torch.float64)
+        truth_px = robot.canonical_camera.project_np(fk.landmarks(torch.tensor(truth.states[keep])).numpy())
         return {
             "clip": name,
             "frames": len(seen),
@@ -197,6 +224,7 @@ def main() -> None:
             "fit_s": result.seconds["fit"],
             "mean_px": float(px.mean()),
             "max_px": float(px.max()),
+            "detect_px": float(np.linalg.norm(result.keypoints[keep] - truth_px, axis=-1).mean()),
             **errors(result.fit.frame_states[keep], truth.states[keep]),
             "swapped": swapped_share(result.fit.frame_states[keep], truth.states[keep]),
         }
@@ -222,7 +250,7 @@ def main() -> None:
     for clip, extraction in zip(clips, extractions, strict=True):
         (truth,) = read_motions(folder / clip["dir"] / "truth.npz")
         rows.append(measure(clip["name"], extraction, truth, clip["skip"]))
-    keys = ["mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
+    keys = ["detect_px", "mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
     print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:
         print(f"{r['clip']:52s} {r['frames']:4d} {r['in_view']:7d} " + " ".join(f"{r[k]:12.2f}" for k in keys))

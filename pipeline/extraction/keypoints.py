@@ -3,8 +3,9 @@
 A small residual backbone (stride 32, built here, no downloaded weights) and three transposed
 convolutions up to stride 4 give one heatmap per landmark. The model reads top-down crops of the
 robot; inference follows the robot through a clip by cropping each frame around the previous frame's
-landmarks, starting from frame 0 (the canonical standing pose, whose landmarks the camera predicts).
-Checkpoints record the landmark names and the crop size with the weights.
+landmarks moved on by the robot's image velocity, starting from frame 0 (the canonical standing pose,
+whose landmarks the camera predicts). Checkpoints record the landmark names and the crop size with the
+weights.
 """
 
 from __future__ import annotations
@@ -277,11 +278,12 @@ class KeypointDetector:
         """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
         expected landmark pixels of frame 0 (the canonical standing pose projected by the camera).
 
-        With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it. With more,
-        frames go through the model ``batch`` at a time (one forward for many crops, which a GPU needs): a first
-        pass locates the robot in crops ``locate_padding`` wide around the landmarks last found before the batch
-        (wide, because they lag the robot by up to a batch), then each of ``refinements`` passes crops every
-        frame around its own landmarks of the pass before (the first alone leaves the wide crops' error)."""
+        With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it, moved on by the
+        robot's image velocity. With more, frames go through the model ``batch`` at a time (one forward for many
+        crops, which a GPU needs): a first pass locates the robot in crops ``locate_padding`` wide around the
+        landmarks last found before the batch, moved on likewise (wide, because the velocity is up to a batch old),
+        then each of ``refinements`` passes crops every frame around its own landmarks of the pass before (the first
+        alone leaves the wide crops' error)."""
         if batch == 1:
             return self._follow(frames, first, padding, min_confidence, 1)
         keypoints, confidence = self._follow(frames, first, locate_padding, min_confidence, batch)
@@ -299,20 +301,31 @@ class KeypointDetector:
     def _follow(
         self, frames: np.ndarray, first: np.ndarray, padding: float, min_confidence: float, batch: int
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Frames ``batch`` at a time, each batch cropped around the landmarks last found before it."""
+        """Frames ``batch`` at a time, each cropped around the landmarks of the last frame found before its batch,
+        moved on by the robot's image velocity since then: a running robot moves further between frames than the
+        training crops' centring error, and a crop that lags it loses it (bench/README.md, "A running robot")."""
         keypoints = np.zeros((len(frames), len(self.landmarks), 2))
         confidence = np.zeros((len(frames), len(self.landmarks)))
-        previous = np.asarray(first, dtype=np.float64)
+        found_at, found, good = -1, np.asarray(first, dtype=np.float64), np.ones(len(first), dtype=bool)
+        velocity = np.zeros(2)  # pixels a frame
         for start in range(0, len(frames), batch):
-            box = crop_box(previous, padding)
-            crops = np.stack([crop_image(frame, box, self.config.crop) for frame in frames[start : start + batch]])
+            span = range(start, min(start + batch, len(frames)))
+            boxes = np.stack([crop_box(found[good] + velocity * (t - found_at), padding) for t in span])
+            crops = np.stack([crop_image(frames[t], box, self.config.crop) for t, box in zip(span, boxes, strict=True)])
             pixels, conf = self.detect_crops(crops)
-            found = pixels * box[2] / self.config.crop + box[:2]
-            keypoints[start : start + len(crops)], confidence[start : start + len(crops)] = found, conf
-            for t in range(len(crops)):
-                good = conf[t] >= min_confidence
-                if good.sum() >= 4:
-                    previous = found[t][good]
+            keypoints[span] = pixels * boxes[:, None, 2:3] / self.config.crop + boxes[:, None, :2]
+            confidence[span] = conf
+            for t in span:
+                now = confidence[t] >= min_confidence
+                if now.sum() < 4:
+                    continue
+                if found_at >= 0 and (both := now & good).sum() >= 4:
+                    # The median landmark's motion is the body's, not a swinging limb's; averaged with the velocity
+                    # before, since a bouncing gait reverses its image motion every few frames (a pronk's crops
+                    # overshot it: bench/README.md, "A running robot").
+                    moved = np.median(keypoints[t][both] - found[both], axis=0) / (t - found_at)
+                    velocity = 0.5 * velocity + 0.5 * moved
+                found_at, found, good = t, keypoints[t], now
         return keypoints, confidence
 
 

@@ -195,6 +195,27 @@ def test_batched_crops_follow_a_robot_that_crosses_a_batch_s_width_of_frame(go2)
     assert np.median(np.linalg.norm(lagging - truth, axis=-1)) > 3 * errors[12], "the refinement is what re-centres"
 
 
+def test_one_crop_a_frame_keeps_up_with_a_robot_that_runs(go2):
+    """Each crop is moved on by the robot's image velocity, so a robot crossing the view at 10 cm a frame (2.4 m/s
+    at 24 fps, 65 px a frame) stays centred in its crops. Cropped where it was a frame before, it fell out of them
+    (median 6.1 px, a fifth of the landmarks unsure)."""
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
+    from pipeline.generation.render import SceneRenderer
+    from pipeline.robot.kinematics import ForwardKinematics
+
+    detector = KeypointDetector(DEFAULT_CHECKPOINT)
+    states = np.tile(go2.default_state(), (16, 1))
+    states[:, 1] += 0.10 * (np.arange(16) - 2).clip(0)  # stands for two frames, then runs sideways
+    states[:, 1] -= states[-1, 1] / 2
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
+    with SceneRenderer(go2) as renderer:
+        frames = np.stack([renderer.render(s) for s in states])
+    found, confidence = detector.track(frames, truth[0])
+    assert (confidence > 0.5).mean() > 0.95
+    assert np.median(np.linalg.norm(found - truth, axis=-1)) < 3.0
+
+
 class _Payload:
     def __init__(self, marker):
         self.marker = marker
