@@ -37,6 +37,27 @@ FLUSH_EVERY_S = 5.0
 # The database cannot be reached (connections refused or dropped, SQLite busy): wait, lose nothing. Any other
 # database error is about the data (a value it refuses): that try fails instead of stalling the queue.
 OUTAGE = (OperationalError, InterfaceError)
+# A try that ends so was lost with the machinery that ran it (a worker, actor or node that died or is restarting),
+# not failed by its motion: it spends none of the motion's attempts (Settings.max_lost_tries).
+LOST = (
+    ray.exceptions.ActorDiedError,
+    ray.exceptions.ActorUnavailableError,
+    ray.exceptions.NodeDiedError,
+    ray.exceptions.WorkerCrashedError,
+    ray.exceptions.LocalRayletDiedError,
+    ray.exceptions.ObjectLostError,
+)
+
+
+def _lost(exc: BaseException) -> bool:
+    """Lost with the machinery; an actor whose ``__init__`` raised is the stage's own failure (it would raise again)."""
+    return isinstance(exc, LOST) and not getattr(exc, "actor_init_failed", False)
+
+
+@dataclass(frozen=True)
+class _Failure:
+    error: str
+    lost: bool = False
 
 
 class Acceptor(Protocol):
@@ -111,7 +132,7 @@ class Dispatcher:
         self._last_flush = 0.0
         self.name = name or f"dispatcher-{uuid.uuid4().hex[:8]}"
         self.in_flight: dict[ray.ObjectRef, _InFlight] = {}
-        self._unrecorded: list[tuple[_InFlight, StageResult | str]] = []  # finished, not yet in the record
+        self._unrecorded: list[tuple[_InFlight, StageResult | _Failure]] = []  # finished, not yet in the record
         self._last_heartbeat = 0.0
         self._last_reconcile = 0.0
         self._last_step = time.monotonic()
@@ -164,7 +185,7 @@ class Dispatcher:
         s = self.settings
         with self.db.session() as session:
             expired = records.expire_leases(
-                session, self.pipeline, s.max_attempts, s.retry_backoff_s, s.retry_backoff_max_s
+                session, self.pipeline, s.max_lost_tries, s.retry_backoff_s, s.retry_backoff_max_s
             )
         self._last_reconcile = time.monotonic()
         if self.acceptor is not None:
@@ -264,7 +285,7 @@ class Dispatcher:
             except ray.exceptions.TaskCancelledError:
                 continue  # its motion was cancelled; the record already says so
             except Exception as exc:
-                self._unrecorded.append((item, _describe(exc)))
+                self._unrecorded.append((item, _Failure(_describe(exc), lost=_lost(exc))))
         self._record_unrecorded()
         return len(ready)
 
@@ -276,15 +297,15 @@ class Dispatcher:
                 if isinstance(outcome, StageResult):
                     self._record_result(item, outcome)
                 else:
-                    self._record_failure(item, outcome)
+                    self._record_failure(item, outcome.error, lost=outcome.lost)
             except OUTAGE:
                 raise
             except Exception as exc:  # unrecordable even as a failure: its lease runs out and it is retried
                 self.log.error("try_unrecordable", motion=item.motion_id, stage=item.stage, error=type(exc).__name__)
             self._unrecorded.pop(0)
 
-    def _record_failure(self, item: _InFlight, error: str, final: bool = False) -> None:
-        """Record a failed try; another follows unless ``final`` or the attempts are spent."""
+    def _record_failure(self, item: _InFlight, error: str, final: bool = False, lost: bool = False) -> None:
+        """Record a failed or ``lost`` try; another follows unless ``final`` or the stage's tries are spent."""
         s = self.settings
         with self.db.session() as session:
             recorded = records.record_failure(
@@ -293,9 +314,10 @@ class Dispatcher:
                 item.run_id,
                 self.name,
                 error,
-                1 if final else s.max_attempts,
+                1 if final else s.max_lost_tries if lost else s.max_attempts,
                 s.retry_backoff_s,
                 s.retry_backoff_max_s,
+                lost=lost,
             )
         self.log.warning(
             "try_failed",
@@ -398,7 +420,8 @@ class Dispatcher:
             if ran > limit:
                 self.runner.stop(ref)
                 del self.in_flight[ref]
-                self._unrecorded.append((item, f"DeadlineExceeded: {item.stage} ran longer than its {limit:g} s limit"))
+                error = f"DeadlineExceeded: {item.stage} ran longer than its {limit:g} s limit"
+                self._unrecorded.append((item, _Failure(error)))
 
     # --- running ---------------------------------------------------------------------------------
     def run(

@@ -50,7 +50,8 @@ class RunState(StrEnum):
     SUCCEEDED = "succeeded"  # the stage passed the motion on
     REJECTED = "rejected"  # the stage (a gate) rejected the motion, with a reason
     FAILED = "failed"  # the try raised; another try may follow
-    EXPIRED = "expired"  # the lease ran out (worker or dispatcher died); another try follows
+    # Lost with the machinery: its lease ran out (worker or dispatcher died), or its worker, actor or node died.
+    EXPIRED = "expired"
     CANCELLED = "cancelled"
 
 

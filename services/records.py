@@ -276,13 +276,22 @@ def _retry_or_fail(
     pipeline: Sequence[MotionState],
     run: StageRun,
     error: str,
-    max_attempts: int,
+    limit: int,
     backoff_s: float,
     backoff_max_s: float,
+    lost: bool = False,
 ) -> None:
+    """Queue the next try, unless this stage has had ``limit`` tries end as this one did: failed, or ``lost``
+    (expired). The two are counted apart, so that tries lost with a worker spend none of the motion's attempts."""
     stage = MotionState(run.stage)
-    if run.attempt < max_attempts:
-        delay = min(backoff_max_s, backoff_s * 2 ** (run.attempt - 1))
+    ended_as = RunState.EXPIRED if lost else RunState.FAILED
+    spent = session.scalar(
+        select(func.count()).where(
+            StageRun.motion_id == run.motion_id, StageRun.stage == run.stage, StageRun.state == ended_as
+        )
+    )
+    if spent < limit:
+        delay = min(backoff_max_s, backoff_s * 2 ** (spent - 1))
         session.add(
             StageRun(
                 motion_id=run.motion_id,
@@ -293,13 +302,14 @@ def _retry_or_fail(
             )
         )
     else:
+        what = "lost its try" if lost else "failed"
         move_motion(
             session,
             pipeline,
             run.motion_id,
             stage,
             MotionState.FAILED,
-            reason=f"{run.stage} failed {run.attempt} times; last error: {error}",
+            reason=f"{run.stage} {what} {spent} times; last error: {error}",
             end_stage=run.stage,
         )
 
@@ -310,10 +320,13 @@ def record_failure(
     run_id: int,
     dispatcher: str,
     error: str,
-    max_attempts: int,
+    limit: int,
     backoff_s: float,
     backoff_max_s: float,
+    lost: bool = False,
 ) -> bool:
+    """A try that raised (failed), or with ``lost`` one lost with the machinery (expired); another follows unless
+    ``limit`` tries of the stage have ended so."""
     run = session.get(StageRun, run_id)
     if run is None or run.dispatcher != dispatcher:
         return False
@@ -321,13 +334,13 @@ def record_failure(
         session,
         run_id,
         RunState.RUNNING,
-        RunState.FAILED,
+        RunState.EXPIRED if lost else RunState.FAILED,
         finished_at=utcnow(),
         error=error[:4000],
         lease_expires_at=None,
     ):
         return False  # expired or cancelled meanwhile: someone else owns what happens next
-    _retry_or_fail(session, pipeline, run, error, max_attempts, backoff_s, backoff_max_s)
+    _retry_or_fail(session, pipeline, run, error, limit, backoff_s, backoff_max_s, lost=lost)
     return True
 
 
@@ -378,7 +391,7 @@ def record_success(
 def expire_leases(
     session: Session,
     pipeline: Sequence[MotionState],
-    max_attempts: int,
+    max_lost_tries: int,
     backoff_s: float,
     backoff_max_s: float,
     now: datetime | None = None,
@@ -401,7 +414,7 @@ def expire_leases(
             error=f"lease expired (dispatcher {run.dispatcher})",
             lease_expires_at=None,
         ):
-            _retry_or_fail(session, pipeline, run, "lease expired", max_attempts, backoff_s, backoff_max_s)
+            _retry_or_fail(session, pipeline, run, "lease expired", max_lost_tries, backoff_s, backoff_max_s, lost=True)
             expired.append((run.motion_id, run.stage))
     return expired
 

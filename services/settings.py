@@ -45,7 +45,11 @@ class Settings(BaseSettings):
 
     # Dispatcher.
     max_in_flight: int = 16
-    max_attempts: int = 3
+    max_attempts: int = 3  # tries of a stage that raise, before the motion fails
+    # Tries of a stage lost with the machinery (its worker, actor or node died or restarted, its dispatcher's lease
+    # ran out): they spend none of max_attempts, and a motion fails only after this many (one that kills every
+    # worker it meets).
+    max_lost_tries: int = 10
     retry_backoff_s: float = 2.0  # first retry delay; doubles each attempt
     retry_backoff_max_s: float = 60.0
     lease_s: float = 60.0  # a running stage run is re-dispatched if not renewed for this long

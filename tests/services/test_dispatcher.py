@@ -115,10 +115,12 @@ def test_a_failing_stage_is_retried_then_fails_only_its_motion(db, ray_local, st
         assert records.state_counts(s, batch_id)["accepted"] == 2
 
 
-def test_a_worker_killed_mid_task_loses_nothing(db, ray_local, stores):
+def test_a_worker_killed_mid_task_loses_nothing_and_spends_no_attempt(db, ray_local, stores):
+    """A try lost with its worker is the machinery's failure, not the motion's: with one attempt each, the
+    motions whose worker died are still tried again, and the lost tries are recorded as such."""
     texts = [f"m{i}" for i in range(6)]
     batch_id = _submit(db, texts, {"generating": {"kill_first_attempt": ["m1", "m4"]}})
-    dispatcher = _dispatcher(db, stores)
+    dispatcher = _dispatcher(db, stores, _settings(max_attempts=1))
     try:
         assert dispatcher.run(batch_id, timeout_s=180)
     finally:
@@ -126,8 +128,9 @@ def test_a_worker_killed_mid_task_loses_nothing(db, ray_local, stores):
     accepted = _assert_consistent(db, stores[1], batch_id)
     assert len(accepted) == 6
     with db.session() as s:
-        crashed = s.scalars(select(StageRun).where(StageRun.state == "failed")).all()
-        assert len(crashed) == 2 and all("Worker" in (r.error or "") or "died" in (r.error or "") for r in crashed)
+        assert s.scalars(select(StageRun).where(StageRun.state == "failed")).all() == []
+        lost = s.scalars(select(StageRun).where(StageRun.state == "expired")).all()
+        assert len(lost) == 2 and all("Worker" in (r.error or "") or "died" in (r.error or "") for r in lost)
 
 
 @pytest.mark.parametrize("clean", [True, False], ids=["clean-stop", "abandoned"])

@@ -77,7 +77,10 @@ def test_a_ray_node_removed_mid_batch_loses_nothing(db, stores, tmp_path):
     try:
         specs = [*SPECS[:2], replace(SPECS[2], num_cpus=0.1, resources={"tracking": 1}, actors=2)]
         batch_id = _submit(db, [f"motion {i}" for i in range(16)], {"tracking": {"sleep": 0.5}})
-        settings = _settings(lease_s=3.0, heartbeat_s=0.5, reconcile_s=0.5, max_attempts=5)
+        # Tries lost with the node spend no attempt, and their backoff outlasts the actors' restart (seconds).
+        settings = _settings(
+            lease_s=3.0, heartbeat_s=0.5, reconcile_s=0.5, retry_backoff_s=0.5, retry_backoff_max_s=4.0
+        )
         from services.acceptance import DatasetAcceptor
 
         dispatcher = Dispatcher(db, specs, stores[0], settings, acceptor=DatasetAcceptor(*stores))

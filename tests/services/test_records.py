@@ -95,13 +95,37 @@ def test_failures_retry_with_backoff_then_fail_the_motion(db):
             s.execute(update(StageRun).values(not_before=utcnow() - timedelta(seconds=1)))
             (run,) = records.claim_runs(s, "d", 1, 30)
             assert run.attempt == attempt
-            assert records.record_failure(
-                s, PIPELINE, run.id, "d", "boom", max_attempts=2, backoff_s=5, backoff_max_s=60
-            )
+            assert records.record_failure(s, PIPELINE, run.id, "d", "boom", limit=2, backoff_s=5, backoff_max_s=60)
     with db.session() as s:
         motion = s.scalar(select(Motion))
         assert motion.state == MotionState.FAILED and motion.end_stage == "generating"
         assert "failed 2 times" in motion.reason and "boom" in motion.reason
+
+
+def test_tries_lost_with_their_worker_are_counted_apart_from_the_motions_attempts(db):
+    _batch(db, n=1, candidates=1)
+    with db.session() as s:
+        records.start_pending(s, PIPELINE, limit=1)
+
+    def end_next_try(lost: bool) -> None:
+        with db.session() as s:
+            s.execute(update(StageRun).values(not_before=utcnow() - timedelta(seconds=1)))
+            (run,) = records.claim_runs(s, "d", 1, 30)
+            error = "ActorDiedError: gone" if lost else "boom"
+            limit = 3 if lost else 2  # the dispatcher's max_lost_tries and max_attempts
+            assert records.record_failure(s, PIPELINE, run.id, "d", error, limit, 0.0, 0.0, lost=lost)
+
+    for lost in (True, True, False):  # two lost, one failed: one attempt of two spent
+        end_next_try(lost)
+    with db.session() as s:
+        assert s.scalar(select(Motion)).state == MotionState.GENERATING
+        assert [r.state for r in s.scalars(select(StageRun).order_by(StageRun.attempt))] == [
+            RunState.EXPIRED, RunState.EXPIRED, RunState.FAILED, RunState.QUEUED,
+        ]  # fmt: skip
+    end_next_try(True)  # the third lost try: the motion fails, saying so
+    with db.session() as s:
+        motion = s.scalar(select(Motion))
+        assert motion.state == MotionState.FAILED and "generating lost its try 3 times" in motion.reason
 
 
 def test_backoff_delays_the_retry(db):
@@ -109,7 +133,7 @@ def test_backoff_delays_the_retry(db):
     with db.session() as s:
         records.start_pending(s, PIPELINE, limit=1)
         (run,) = records.claim_runs(s, "d", 1, 30)
-        records.record_failure(s, PIPELINE, run.id, "d", "boom", max_attempts=3, backoff_s=30, backoff_max_s=60)
+        records.record_failure(s, PIPELINE, run.id, "d", "boom", limit=3, backoff_s=30, backoff_max_s=60)
     with db.session() as s:
         assert records.claim_runs(s, "d", 1, 30) == []  # not before 30 s from now
 
