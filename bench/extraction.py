@@ -32,6 +32,7 @@ import contextlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -230,10 +231,10 @@ def main() -> None:
         }
 
     if args.clips_from is None:
-        with contextlib.ExitStack() as stack:
-            folder = args.keep or Path(stack.enter_context(tempfile.TemporaryDirectory()))
-            folder.mkdir(parents=True, exist_ok=True)
-            stack.enter_context(dressed(robot, args.variant))
+        # Kept until the clips are extracted, below (a temporary folder unless --keep names one).
+        folder = args.keep or Path(tempfile.mkdtemp(prefix="unimo_extraction_bench_"))
+        folder.mkdir(parents=True, exist_ok=True)
+        with dressed(robot, args.variant):
             clips = film_clips(robot, args, folder)
     else:
         folder = args.clips_from
@@ -264,6 +265,8 @@ def main() -> None:
         f"seconds per 240 frames (detect + fit, all clips' frames together): {per240:.1f} "
         f"(detect {detect_s:.1f}, fit {fit_s:.1f}; detect batch {args.detect_batch}, fit packs of {args.pack})"
     )
+    if args.clips_from is None and args.keep is None:
+        shutil.rmtree(folder)
     if args.json:
         args.json.write_text(
             json.dumps(

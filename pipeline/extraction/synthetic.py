@@ -44,9 +44,14 @@ class SynthSettings:
     count: int = 2000
     seed: int = 0
     crop: int = CROP
-    choreographed_share: float = 0.45
-    gait_share: float = 0.25  # fast procedural gaits (pipeline/generation/gaits.py); the rest: joints uniform in limits
+    choreographed_share: float = 0.35
+    # Fast procedural gaits (pipeline/generation/gaits.py); the rest: joints uniform in limits. 0.45, not 0.25: the
+    # legs of a running robot are what the detector takes for each other (bench/README.md, "A running robot").
+    gait_share: float = 0.45
     padding: tuple[float, float] = (1.15, 1.5)  # crop side = box side × this
+    # The crop's centre off the landmarks' by this share of their extent (standard deviation): a crop at inference
+    # is placed from the frame before, and a bouncing or turning robot is a few percent off it.
+    centre_jitter: float = 0.05
     mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
     defect_share: float = 0.5  # samples given one or more image defects
     truncated_share: float = 0.1  # views aimed off the robot, so that part of it leaves the frame
@@ -243,7 +248,10 @@ class _ShardRenderer:
             if rng.random() < settings.defect_share:
                 image, unoccluded = degrade(image, pixels, rng)
                 seen &= unoccluded
-            box = crop_box(pixels, rng.uniform(*settings.padding), rng.normal(scale=6, size=2))
+            extent = (pixels.max(0) - pixels.min(0)).max()
+            box = crop_box(
+                pixels, rng.uniform(*settings.padding), rng.normal(scale=settings.centre_jitter * extent, size=2)
+            )
             crop = crop_image(image, box, settings.crop)
             name = str(self.out_dir / "images" / f"{start + i:06d}.jpg")
             cv2.imwrite(name, crop[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])

@@ -4,6 +4,7 @@ learns, checkpoints that carry their landmark set, inference that follows a clip
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 
 import mujoco
 import numpy as np
@@ -143,6 +144,12 @@ def test_the_built_in_model_says_how_it_was_made():
     state = torch.load(DEFAULT_CHECKPOINT, weights_only=True)
     trained = state["trained"]  # written by `unimo keypoints train`: the README's recipe, remade from this
     assert trained["data"]["count"] > 0 and trained["steps"] == state["step"] and trained["stored"] == "float16"
+    # The data code's defaults are the ones it was made with (the README's recipe names only count, seed and crop).
+    defaults = json.loads(json.dumps(asdict(SynthSettings())))
+    named = ("count", "seed", "crop")
+    assert {k: v for k, v in trained["data"].items() if k not in named} == {
+        k: v for k, v in defaults.items() if k not in named
+    }
     assert all(v.dtype == torch.float16 for v in state["model"].values() if v.is_floating_point())
 
 
