@@ -49,11 +49,12 @@ from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, 
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
-from pipeline.generation.gaits import PATTERNS, GaitSettings, gait_sequence
+from pipeline.generation.gaits import PATTERNS, GaitSettings, gait_sequence, travelling
 from pipeline.generation.video_io import VideoMeta, read_video, write_mp4
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
 from pipeline.motion.formats.ai4animation import read_ai4animation
+from pipeline.motion.lead_in import with_lead_in
 from pipeline.motion.resample import resample
 from pipeline.prompts.grammar import GrammarProposer
 from pipeline.robot.description import APPEARANCES
@@ -121,18 +122,6 @@ def swapped_share(estimate: np.ndarray, truth: np.ndarray) -> float:
     return float(swapped.mean())
 
 
-def with_lead_in(robot, clip: Motion, seconds: float = 0.5) -> tuple[Motion, int]:
-    """Standing pose → the clip's first frame, then the clip (centred under the camera's target)."""
-    states = clip.states.copy()
-    states[:, :2] -= states[0, :2]
-    n = int(seconds * clip.fps)
-    stand = robot.default_state()
-    w = (1 - np.cos(np.linspace(0, np.pi, n))) / 2
-    lead = stand + w[:, None] * (states[0] - stand)
-    lead[:, 3:7] = rot.np_apply(rot.slerp, np.tile(stand[3:7], (n, 1)), np.tile(states[0, 3:7], (n, 1)), w)
-    return Motion(np.concatenate([lead, states]), clip.fps, name=clip.name), n
-
-
 def in_view(robot, motion: Motion, camera) -> np.ndarray:
     """(T,) frames in which every landmark projects inside the image. The walking clips leave the fixed
     view within a second; what is out of view cannot be extracted (screening cuts such clips off), so
@@ -148,11 +137,8 @@ def running_gait(robot, index: int, fps: float = 24.0) -> Motion:
     rng = np.random.default_rng(2000 + index)
     pattern = list(PATTERNS)[index % len(PATTERNS)]
     states = gait_sequence(robot, rng, GaitSettings(fps=fps, seconds=2.0, turn_rate=(-1.0, 1.0)), pattern=pattern)
-    heading = rot.np_apply(rot.yaw, states[:, 3:7])
-    step = rng.uniform(0.5, 2.0) / fps
-    states[:, 0] = step * np.cumsum(np.cos(heading))
-    states[:, 1] = step * np.cumsum(np.sin(heading))
-    return Motion(states, fps, name=f"{pattern} {step * fps:.1f} m/s")
+    speed = rng.uniform(0.5, 2.0)
+    return Motion(travelling(states, speed, fps), fps, name=f"{pattern} {speed:.1f} m/s")
 
 
 def film_clips(robot, args, folder: Path) -> list[dict]:
@@ -164,12 +150,12 @@ def film_clips(robot, args, folder: Path) -> list[dict]:
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"sim: {proposal.text[:48]}", "dir": f"gen{i}", "skip": 0})
     for i in range(args.gait_clips):
-        motion, lead = with_lead_in(robot, running_gait(robot, i))
+        motion, lead = with_lead_in(running_gait(robot, i), robot.default_state())
         made = film(robot, motion, robot.canonical_camera, folder / f"gait{i}")
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"gait: {motion.name}", "dir": f"gait{i}", "skip": lead})
     for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
-        motion, lead = with_lead_in(robot, resample(read_ai4animation(path), 24.0))
+        motion, lead = with_lead_in(resample(read_ai4animation(path), 24.0), robot.default_state())
         made = film(robot, motion, robot.canonical_camera, folder / path.stem)
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"mocap: {path.stem}", "dir": path.stem, "skip": lead})

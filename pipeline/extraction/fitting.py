@@ -52,6 +52,10 @@ class FitSettings:
     contact_weight: float = 3e3
     contact_height: float = 0.02  # m above the stance height: a foot this low and ...
     contact_speed: float = 0.15  # m/s ... this slow is planted
+    # A root pose by PnP that moved faster than this from the last one kept is refused (the one before stays):
+    # at a distance, a few pixels of landmark error can move a PnP solution metres between frames. Well above
+    # what a quadruped's root reaches (the Go2 runs at up to ≈ 3.5 m/s).
+    max_root_speed: float = 6.0
     min_confidence: float = 0.2  # below: the landmark is treated as unseen
     # A detected left/right pair is swapped back when that costs under this share of the error as
     # detected, and the error as detected is over swap_min_px (never for pairs the fit explains).
@@ -122,16 +126,19 @@ class KinematicFitter:
         return all(np.linalg.norm(np.cross(offset - m.jnt_pos[j], m.jnt_axis[j])) < 1e-9 for j in joints)
 
     # --- stage 1: root poses by PnP ------------------------------------------------------------
-    def _initial_roots(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera) -> np.ndarray:
-        """(T, 7): each frame's root pose by PnP from the frame before's (frame 0: standing). The loop keeps
-        rotation matrices, and turns them into quaternions once for the clip: per-frame conversions were four
-        fifths of its time, and they hold the GIL that packed clips' threads share."""
+    def _initial_roots(self, keypoints: np.ndarray, confidence: np.ndarray, camera: Camera, fps: float) -> np.ndarray:
+        """(T, 7): each frame's root pose by PnP from the frame before's (frame 0: standing), unless it moved faster
+        than ``max_root_speed`` from the last pose kept. The loop keeps rotation matrices, and turns them into
+        quaternions once for the clip: per-frame conversions were four fifths of its time, and they hold the GIL
+        that packed clips' threads share."""
         k = camera.intrinsics()
+        step = self.settings.max_root_speed / fps  # metres a frame
         rt = camera.extrinsics()
         r_cw, t_cw = rt[:, :3], rt[:, 3]
         stand = self.robot.default_state()
         position, r_wb = stand[:3].copy(), rot.np_apply(rot.to_matrix, stand[3:7])
         positions, matrices = np.tile(position, (len(keypoints), 1)), np.tile(r_wb, (len(keypoints), 1, 1))
+        kept_at = 0
         for t in range(1, len(keypoints)):
             seen = confidence[t, self.rigid] >= self.settings.min_confidence
             if seen.sum() >= 4:
@@ -148,10 +155,10 @@ class KinematicFitter:
                     useExtrinsicGuess=True,
                     flags=cv2.SOLVEPNP_ITERATIVE,
                 )
-                if ok:
+                found = r_cw.T @ (tvec.ravel() - t_cw)
+                if ok and np.linalg.norm(found - position) <= step * (t - kept_at):
                     r_cb, _ = cv2.Rodrigues(rvec)
-                    r_wb = r_cw.T @ r_cb
-                    position = r_cw.T @ (tvec.ravel() - t_cw)
+                    r_wb, position, kept_at = r_cw.T @ r_cb, found, t
             positions[t], matrices[t] = position, r_wb
         quats = rot.np_apply(rot.from_matrix, matrices)
         quats[0] = stand[3:7]
@@ -175,7 +182,8 @@ class KinematicFitter:
         confidences = [np.asarray(c.confidence, dtype=np.float64) for c in clips]
         confidences = [np.where(c >= s.min_confidence, c, 0.0) for c in confidences]
         with ThreadPoolExecutor(min(len(clips), os.cpu_count() or 1)) as pool:  # OpenCV lets go of the GIL
-            roots = list(pool.map(lambda k, c: self._initial_roots(k, c, camera), keypoints, confidences))
+            fps = [c.fps for c in clips]
+            roots = list(pool.map(lambda k, c, f: self._initial_roots(k, c, camera, f), keypoints, confidences, fps))
         joints = self.robot.default_state()[7:]
         start = [np.concatenate([r, np.tile(joints, (len(r), 1))], axis=1) for r in roots]
         states = torch.as_tensor(_packed(start, frames, edge=True), device=dev)

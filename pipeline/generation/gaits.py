@@ -79,3 +79,13 @@ def gait_sequence(
     lowest = fk.landmarks(torch.tensor(states)).numpy()[..., 2].min(1)
     states[:, 2] += 0.02 - lowest  # the lowest landmark (a foot, mostly) at the foot's radius
     return states
+
+
+def travelling(states: np.ndarray, speed: float, fps: float) -> np.ndarray:
+    """A gait's (T, 19) states carried forward along their heading at ``speed`` m/s, from the origin: a running
+    robot (the gaits themselves step in place)."""
+    heading = rot.np_apply(rot.yaw, states[:, 3:7])
+    moved = states.copy()
+    moved[:, 0] = speed / fps * np.cumsum(np.cos(heading))
+    moved[:, 1] = speed / fps * np.cumsum(np.sin(heading))
+    return moved

@@ -108,3 +108,27 @@ def test_clips_packed_in_one_fit_each_get_their_own_fit(go2, clip):
         np.testing.assert_allclose(together.frame_states, alone.frame_states, atol=1e-6)
         np.testing.assert_allclose(together.reprojection_px, alone.reprojection_px, atol=1e-6)
         assert together.motion.fps == 50.0 and together.stats == pytest.approx(alone.stats, abs=1e-6)
+
+
+def test_a_robot_pronking_away_from_the_camera_keeps_its_root(go2, tmp_path):
+    """Small and far, its rigid landmarks a few pixels off, a pronk's PnP start jumped 2 m between frames, and the fit
+    stayed there (root metres off, its residual under the geometric gate's limit). Starts faster than any robot runs are
+    refused now (``FitSettings.max_root_speed``), and the root stays within centimetres of the truth."""
+    from pipeline.extraction.extract import extract
+    from pipeline.extraction.keypoints import KeypointDetector
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
+    from pipeline.generation.backend import film
+    from pipeline.generation.gaits import GaitSettings, gait_sequence, travelling
+    from pipeline.generation.video_io import VideoMeta
+    from pipeline.motion import Motion
+    from pipeline.motion.lead_in import with_lead_in
+
+    robot = go2.with_appearance("primitive")
+    rng = np.random.default_rng(2005)  # the development set's pronk (bench/extraction.py, "gait: pronk")
+    gait = gait_sequence(robot, rng, GaitSettings(fps=24.0, seconds=2.0, turn_rate=(-1.0, 1.0)), pattern="pronk")
+    clip, _ = with_lead_in(Motion(travelling(gait, rng.uniform(0.5, 2.0), 24.0), 24.0), robot.default_state())
+    truth = clip.states
+    made = film(robot, clip, robot.canonical_camera, tmp_path)
+    result = extract(robot, KeypointDetector(DEFAULT_CHECKPOINT), made.video, VideoMeta.read(tmp_path / "video.json"))
+    root_cm = 100 * np.linalg.norm(result.fit.frame_states[:, :3] - truth[:, :3], axis=1)
+    assert root_cm.max() < 30.0 and np.median(root_cm) < 10.0, root_cm.round(0)
