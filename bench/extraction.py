@@ -194,13 +194,14 @@ def main() -> None:
     settings = FitSettings()
     rows = []
 
+    fk = ForwardKinematics(robot, dtype=torch.float64)
+
     def measure(name: str, result: Extraction, truth: Motion, skip: int) -> dict:
         """Compare one clip's extraction with its truth over the frames in view after the first `skip`."""
         seconds = result.seconds["detect"] + result.seconds["fit"]
         seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
         px = result.fit.reprojection_px[seen]
         keep = seen & (np.arange(len(seen)) >= skip)
-        fk = ForwardKinematics(robot, dtype=torch.float64)
         truth_px = robot.canonical_camera.project_np(fk.landmarks(torch.tensor(truth.states[keep])).numpy())
         return {
             "clip": name,

@@ -169,10 +169,10 @@ class StageRunner:
     def stop(self, ref: ray.ObjectRef) -> None:
         """Stop a try now: a task's worker process is killed. An actor's try still queued is cancelled there;
         one running, since a running actor method cannot be interrupted, has its actor killed and replaced by a
-        fresh one (its model loads again), and the actor's other tries fail and are retried.
+        fresh one (its model loads again), and the actor's other tries are lost and retried (spending no attempt).
 
         Replaced rather than restarted in place: Ray fails at once a try sent to a restarting actor (which
-        would spend the try's attempts while the model loads), but holds a try sent to an actor still being
+        would spend the try's lost tries while the model loads), but holds a try sent to an actor still being
         created until it is ready."""
         actor = self._actor_of.pop(ref, None)
         running = self._ask([ref]) if actor is not None else {}
