@@ -38,7 +38,7 @@ case "$1" in
     state=${3:-.gpu_state/state.pt}; [ -f "$state" ] && cp "$state" "$out/state.pt"
     python3 bench/tracking.py train --motions 10 --envs-per-motion 4096 --minutes "${2:-8}" --state "$out/state.pt" \
       --iterations "${4:-3000}" --log-dir /tmp/gate_runs --json "$out/gate.json" 2>&1 \
-      | grep -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
+      | grep --line-buffered -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
   keypoints)
     # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000) rendered on every core, the
     # full-width model trained STEPS (default 12,000) at batch 64, resumable: STATE (default
@@ -48,7 +48,7 @@ case "$1" in
     # the model comes back untried (its accuracy rows can be made on any machine).
     count=${2:-16000}; steps=${3:-12000}; state=${4:-.gpu_state/keypoints_latest.pt}; clips=${5:-.gpu_clips}
     mkdir -p "$out/keypoint_model"; [ -f "$state" ] && cp "$state" "$out/keypoint_model/latest.pt"
-    python3 - "$count" "$steps" "$out" <<'PY' 2>&1 | grep -v "^WARNING" | tee "$out/keypoints.log"
+    python3 - "$count" "$steps" "$out" <<'PY' 2>&1 | grep --line-buffered -v "^WARNING" | tee "$out/keypoints.log"
 import os, sys, time
 from pathlib import Path
 import pipeline  # noqa: F401  (chooses the offscreen GL before mujoco loads)
@@ -80,20 +80,22 @@ PY
         --detect-batch "$1" --pack "$2" ${3:-} --json "$out/$name.json" 2>&1 | tee "$out/$name.log"
     done ;;
   universal)
-    # The universal tracker (#23, README "Tracking"): MINUTES (default 7) of the recipe's run, its corpus
-    # choreographed on every core; PROGRAMS, WORLDS and ITERATIONS override the recipe's (UniversalSettings).
-    # Resumable: STATE (default .gpu_state/universal_state.pt, carried) comes in and goes back as
-    # $OUT/universal_state.pt, with the weights as they stand in $OUT/universal.pt. On a machine still warm from
-    # the last call, that call's state and corpus (kept in /tmp/unimo_universal) are newer and go on instead.
+    # The universal tracker (#23, README "Tracking"): MINUTES (default 7, the corpus included) of the recipe's run,
+    # its corpus choreographed on every core; PROGRAMS, WORLDS and ITERATIONS override the recipe's
+    # (UniversalSettings). Resumable: STATE (default bench/gpu_state/universal_state.pt, committed, so it travels
+    # with the tree) comes in and goes back as $OUT/universal_state.pt, with the weights as they stand in
+    # $OUT/universal.pt. On a machine still warm from the last call, that call's state and corpus (kept in
+    # /tmp/unimo_universal) are newer and go on instead. Lines are flushed as they come, so a call cut off at the
+    # device's limit still brings back its log.
     keep=/tmp/unimo_universal; mkdir -p "$keep"
-    state=${6:-.gpu_state/universal_state.pt}; [ -f "$keep/state.pt" ] && state=$keep/state.pt
+    state=${6:-bench/gpu_state/universal_state.pt}; [ -f "$keep/state.pt" ] && state=$keep/state.pt
     [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
     overrides=()
     [ -n "${3:-}" ] && overrides+=(--programs "$3"); [ -n "${4:-}" ] && overrides+=(--worlds "$4")
     [ -n "${5:-}" ] && overrides+=(--iterations "$5")
-    python3 bench/universal.py "${overrides[@]}" --minutes "${2:-7}" --state "$out/universal_state.pt" \
+    python3 -u bench/universal.py "${overrides[@]}" --minutes "${2:-7}" --state "$out/universal_state.pt" \
       --out "$out/universal.pt" --device cuda --workers "$(nproc)" --json "$out/universal_curve.json" \
-      --corpus-cache "$keep" 2>&1 | grep -v "Module \|Kernel cache" | tee "$out/universal.log"
+      --corpus-cache "$keep" 2>&1 | grep --line-buffered -v "Module \|Kernel cache" | tee "$out/universal.log"
     cp "$out/universal_state.pt" "$keep/state.pt" ;;
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL).
@@ -104,7 +106,7 @@ PY
     # Several GPUs of one host (#10): one tracking actor per GPU, 1 → all GPUs; NVLink multicast stays off.
     export NCCL_NVLS_ENABLE=0
     python3 bench/packing.py --gpus 1 2 4 8 --actors 1 --motions-per-actor 4 --envs 1024 --iterations "${2:-40}" 2>&1 \
-      | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/scaling.log"
+      | grep --line-buffered -v "Module \|Kernel cache\|^\s*$" | tee "$out/scaling.log"
     # A whole batch through the service on all of them: one tracking actor per GPU (0.75 of a GPU each, so
     # two never share one, and extraction fits beside it), 8 prompts per GPU.
     n=$(nvidia-smi -L | wc -l)
@@ -114,5 +116,5 @@ PY
       2>&1 | tee "$out/e2e_$n.log" ;;
   packing)
     python3 bench/packing.py --actors 1 2 4 --motions-per-actor 2 --envs 1024 --iterations "${2:-40}" 2>&1 \
-      | grep -v "Module \|Kernel cache\|^\s*$" | tee "$out/packing.log" ;;
+      | grep --line-buffered -v "Module \|Kernel cache\|^\s*$" | tee "$out/packing.log" ;;
 esac

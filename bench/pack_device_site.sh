@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Pack what bench/gpu_figures.sh needs beyond the GPU image (Python 3.12, torch, numpy, opencv) into
 # .devwheels/c0..cN: a site-packages folder for Python 3.12, xz-compressed (≈ 290 MB) and split
-# into 54 MiB parts, one per device call (a call carries at most 64 MiB, tree included).
+# into parts, one per device call (a call carries at most 64 MiB, the tracked tree included).
 # On the device, after the last part:  cat /tmp/dw/part_* | xz -d | tar x -C /tmp; PYTHONPATH=/tmp/site312
 # (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
 #   bash bench/pack_device_site.sh            # everything unimo needs (six parts)
@@ -25,8 +25,10 @@ rm -rf "$work/site312/ray/jars" "$work/site312/warp/examples" "$work/site312/muj
 mkdir -p "$work/ffmpeg" && mv "$work"/site312/imageio_ffmpeg/binaries/ffmpeg-* "$work/ffmpeg/" 2>/dev/null || true
 tar cf - -C "$work" site312 | xz -T0 -6 > "$work/site.tar.xz"
 rm -rf .devwheels && mkdir -p .devwheels
-# 54 MiB a part: with the tracked tree (≈ 9 MB) a call stays under its 64 MiB.
-split -b 54M -d "$work/site.tar.xz" .devwheels/part_
+# A part and the tracked tree (the committed weights and training states included) in one call's 64 MiB, with
+# 2 MiB to spare for what else a call carries.
+tree=$(git ls-files -z | du -cb --files0-from=- | tail -1 | cut -f1)
+split -b $(( 62 * 1048576 - tree )) -d "$work/site.tar.xz" .devwheels/part_
 n=0
 for p in .devwheels/part_*; do mkdir -p ".devwheels/c$n" && mv "$p" ".devwheels/c$n/"; n=$((n+1)); done
 mkdir -p .devwheels/ffmpeg && tar cf - -C "$work" ffmpeg | xz -T0 -6 > .devwheels/ffmpeg/ffmpeg.tar.xz

@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--programs", type=int)
     ap.add_argument("--worlds", type=int)
     ap.add_argument("--iterations", type=int)
-    ap.add_argument("--minutes", type=float)
+    ap.add_argument("--minutes", type=float, help="this call's share of the run, the corpus included")
     ap.add_argument("--state", type=Path, default=Path("runs/universal/state.pt"))
     ap.add_argument("--out", type=Path, default=Path("runs/universal/universal.pt"))
     ap.add_argument("--device", default="auto")

@@ -36,7 +36,7 @@ GAITS: tuple[str, ...] = ("walk_forward", "back_up", "side_step", "march", "trot
 class CorpusSettings:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
-    programs: int = 3000
+    programs: int = 2000  # the built-in tracker's run: 1,992 feasible programs, 5.1 h of motion
     seed: int = 0
     max_calls: int = 3  # behaviours chained with "then" in one program
     gait_share: float = 0.25  # programs of locomotion behaviours only, all "quickly"

@@ -224,7 +224,9 @@ def train_universal(
     corpus_cache: Path | None = None,
 ) -> UniversalRun:
     """One call of a universal run (the recipe): choreograph the corpus and the held-out motions (or read them from
-    ``corpus_cache``), train for ``minutes`` from ``state`` (resumed if present), export the weights to ``out``."""
+    ``corpus_cache``), train from ``state`` (resumed if present) for what is left of ``minutes`` (the whole call's
+    share, the corpus included, so that a call on a lent machine ends when it was planned to), export the weights
+    to ``out``."""
     started = time.perf_counter()
     corpus = make_corpus(robot, settings.corpus, workers=workers, cache=corpus_cache)
     held = make_corpus(robot, settings.held_out, workers=workers, cache=corpus_cache)
@@ -235,5 +237,6 @@ def train_universal(
     trainer = UniversalTrainer(robot, corpus.motions, held.motions, settings, device)
     say(f"{trainer.env} ready; {time.perf_counter() - started:.0f} s")
     state.parent.mkdir(parents=True, exist_ok=True)
-    curve = trainer.train(minutes * 60 if minutes else None, state, progress=progress)
+    budget = None if minutes is None else minutes * 60 - (time.perf_counter() - started)
+    curve = trainer.train(budget, state, progress=progress)
     return UniversalRun(trainer, curve, trainer.iteration >= settings.iterations, trainer.export(out))

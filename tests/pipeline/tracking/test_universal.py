@@ -3,15 +3,16 @@
 - its corpus is feasible choreography over the vocabulary, fast gaits included, the same whatever the workers;
 - one policy acts in every world, each episode draws its motion, more often the ones that fail;
 - the policy sees a window of the reference's future;
-- training resumes across calls and exports the gate's weights;
+- training resumes across calls and exports the gate's weights; the built-in weights are the recipe's;
 - the gate takes the universal policy as it is where it already tracks a motion (zero-shot), fine-tunes it
   elsewhere, and refuses an env it was not trained for.
 """
 
 from __future__ import annotations
 
+import json
 import pickle
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import pytest
 import torch
@@ -130,6 +131,17 @@ def test_a_run_resumes_and_exports_the_gates_weights(go2, tmp_path):
     assert weights.recipe["trained"]["iterations"] == 1 and weights.recipe["corpus"]["programs"] == 3
     assert all(v.dtype == torch.float16 for v in weights.actor.values() if v.is_floating_point())
     assert weights.observation == first.env.observation_sizes()
+
+
+def test_the_built_in_tracker_was_made_by_the_recipe_and_fits_the_gates_env(go2, standing):
+    weights = UniversalWeights.load(config.UNIVERSAL_WEIGHTS)
+    recipe = {k: v for k, v in weights.recipe.items() if k != "trained"}
+    # The README's recipe is the code's defaults: a run resumed from its state goes on with the same settings.
+    assert json.loads(json.dumps(recipe)) == json.loads(json.dumps(asdict(UniversalSettings())))
+    trained = weights.recipe["trained"]
+    assert 0 < trained["iterations"] <= recipe["iterations"] and trained["motions"] > 1000
+    assert all(v.dtype == torch.float16 for v in weights.actor.values() if v.is_floating_point())
+    weights.check_fits(TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2)), PPOConfig())
 
 
 def test_the_gate_takes_the_universal_policy_zero_shot_or_fine_tunes_it(go2, standing, tmp_path):
