@@ -8,8 +8,9 @@ plate (the robot's scene rendered without the robot under the clip's camera):
 - its appearance stays that of frame 0 (colour statistics of the silhouette) and its size stays plausible;
 - the camera and the background stay fixed (no global shift, no change outside the silhouette);
 - there is motion at all (the silhouette changes);
-- the picture never stalls and then jumps: a run of repeated frames whose end changes the picture more than the
-  motion on either side of it (a video model's frozen frames; a natural hold eases in and out).
+- the picture never stalls and then jumps: a run of repeated frames inside the motion whose end changes the
+  picture more than the motion on either side of it (a video model's frozen frames; a natural hold eases in and
+  out; the still frames a clip opens on are the robot standing before it sets off, however briskly).
 
 A VLM judge (``pipeline.gates.vlm_judge``) can be added after them; a clip passes when every screener does.
 """
@@ -249,7 +250,10 @@ class BuiltinScreener:
             start = t
             while t < len(change) and change[t] < s.stall_level:
                 t += 1
-            if t - start < s.min_stall_s * fps or t == len(change):
+            if t - start < s.min_stall_s * fps or t == len(change) or start == 0:
+                # Too short; or held to the clip's end; or the clip opens on it: a freeze interrupts motion, and
+                # before the first change there is none, only the robot standing (a trot that sets off at once
+                # jumps 2× the median of its alternating steps, bench/README.md, "A brisk start is no stall").
                 continue
             before, after = change[max(0, start - 3) : start], change[t + 1 : t + 5]
             if not len(after) or np.median(after) < s.stall_level:

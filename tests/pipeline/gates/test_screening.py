@@ -7,9 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipeline.gates.screening import BuiltinScreener, Clip, screen, screen_video
-from pipeline.generation.backend import film
+from pipeline.gates.screening import BuiltinScreener, Clip, load_clip, screen, screen_video
+from pipeline.generation.backend import SimGenerator, film
 from pipeline.motion import Motion
+from pipeline.prompts.proposal import parse_prompt
 from tests.chat_server import ChatServer
 from tests.pipeline.gates import clips
 
@@ -48,6 +49,21 @@ def test_a_pose_held_to_the_end_is_no_stall_even_when_the_last_frame_differs(goo
     held[-1] = np.clip(held[-1].astype(np.int16) + 3, 0, 255).astype(np.uint8)
     decision = BuiltinScreener().screen(replace(clip, frames=held))
     assert decision.scores["max_stall_jump_ratio"] == 0.0 and "frozen" not in decision.reason, decision.reason
+
+
+def test_a_robot_that_sets_off_briskly_from_standing_is_no_stall(go2, tmp_path):
+    """The README's first command, run again, filmed this prompt at seed 12 (half size): it stands still for 0.75 s,
+    then its trot's first step changes the picture 2× the median of the alternating steps after it. That is the
+    robot setting off, not a freeze: there was no motion before it to interrupt. A freeze inside the motion is
+    still caught (the "stalled" case above)."""
+    made = SimGenerator(go2).generate(
+        parse_prompt("trots in place, then pounces forward playfully"), None, go2.canonical_camera.scaled(0.5), 12,
+        tmp_path,
+    )  # fmt: skip
+    clip = load_clip(go2, made.video, made.meta_path)
+    decision = BuiltinScreener().screen(clip)
+    assert decision.passed, decision.reason
+    assert decision.scores["max_stall_jump_ratio"] < 1.0
 
 
 def test_a_robot_leaving_the_frame_is_cut_off(go2, good_clip, tmp_path):
