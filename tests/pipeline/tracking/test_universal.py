@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import pickle
 from dataclasses import asdict, replace
+from pathlib import Path
 
 import pytest
 import torch
@@ -30,6 +31,7 @@ from pipeline.tracking.trainer import TrackingTrainer
 from pipeline.tracking.universal import UniversalSettings, UniversalTrainer
 from pipeline.tracking.universal_weights import UniversalWeights
 
+STATE = Path(__file__).parents[3] / "bench" / "gpu_state" / "universal_state.pt"  # the built-in run's, to resume
 TINY = UniversalSettings(
     corpus=CorpusSettings(programs=3, seed=0),
     held_out=CorpusSettings(programs=1, seed=9),
@@ -142,6 +144,10 @@ def test_the_built_in_tracker_was_made_by_the_recipe_and_fits_the_gates_env(go2,
     assert 0 < trained["iterations"] <= recipe["iterations"] and trained["motions"] > 1000
     assert all(v.dtype == torch.float16 for v in weights.actor.values() if v.is_floating_point())
     weights.check_fits(TrackingEnv(go2, [standing], EnvConfig(envs_per_motion=2)), PPOConfig())
+    # The committed training state is where that run stands, so the next GPU call resumes it (gpu_figures.sh).
+    state = torch.load(STATE, map_location="cpu", weights_only=True)
+    assert json.loads(json.dumps(state["recipe"])) == json.loads(json.dumps(recipe))
+    assert state["iteration"] == trained["iterations"]
 
 
 def test_the_gate_takes_the_universal_policy_zero_shot_or_fine_tunes_it(go2, standing, tmp_path):
