@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of bench/README.md in one go, on the lent single-GPU machine (see the device notes in
 # bench/README.md for how the wheels get there). Writes logs and JSON under $OUT.
-#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS]]]
+#   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS [TRACKER [SET]]]]]
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
 #                             | keypoints [COUNT [STEPS [STATE [CLIPS]]]]
@@ -35,8 +35,12 @@ case "$1" in
     # resumable across calls and sessions: the state comes in at STATE (carried; default .gpu_state/state.pt)
     # and goes back as $OUT/state.pt at every checkpoint, to be committed and carried in next time. The run ends
     # (each motion's verdict, exports replayed in plain MuJoCo) at ITERATIONS (default the paper's 3,000).
+    # TRACKER (scratch, the default, or universal: zero-shot, else fine-tuned from the built-in weights) and SET
+    # (gate, held-out: the universal tracker's 20 unseen programs, or both) give #23's fine-tune-against-scratch
+    # figures: the same set each way, one after the other on the same card, each with its own STATE.
     state=${3:-.gpu_state/state.pt}; [ -f "$state" ] && cp "$state" "$out/state.pt"
-    python3 bench/tracking.py train --motions 10 --envs-per-motion 4096 --minutes "${2:-8}" --state "$out/state.pt" \
+    python3 -u bench/tracking.py train --motions 30 --motions-from "${6:-gate}" --tracker "${5:-scratch}" \
+      --workers "$(nproc)" --envs-per-motion 4096 --minutes "${2:-8}" --state "$out/state.pt" \
       --iterations "${4:-3000}" --log-dir /tmp/gate_runs --json "$out/gate.json" 2>&1 \
       | grep --line-buffered -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
   keypoints)

@@ -32,11 +32,14 @@ from pipeline.generation.defects import infeasible_set
 from pipeline.motion.formats.ai4animation import read_ai4animation
 from pipeline.prompts.proposal import parse_prompt
 from pipeline.robot.model import load_robot
-from pipeline.tracking.config import EnvConfig, TrainConfig
+from pipeline.tracking.config import UNIVERSAL_WEIGHTS, EnvConfig, TrainConfig
+from pipeline.tracking.corpus import make_corpus
 from pipeline.tracking.criteria import TrackingCriteria, judge
 from pipeline.tracking.env import TrackingEnv
 from pipeline.tracking.feasibility import check_reference
 from pipeline.tracking.trainer import TrackingTrainer
+from pipeline.tracking.universal import UniversalSettings
+from pipeline.tracking.universal_weights import UniversalWeights
 
 CHOREOGRAPHED = ["sit down", "bow", "turn around", "walk forward"]
 
@@ -209,6 +212,18 @@ def gate_motions(robot) -> list:
     return motions
 
 
+def held_out_motions(robot, workers: int) -> list:
+    """The universal tracker's held-out programs (seeds it never trained on), by its recipe."""
+    return make_corpus(robot, UniversalSettings().held_out, workers=workers).motions
+
+
+MOTION_SETS = {
+    "gate": lambda robot, workers: gate_motions(robot),
+    "held-out": held_out_motions,
+    "both": lambda robot, workers: gate_motions(robot) + held_out_motions(robot, workers),
+}
+
+
 def train(args) -> dict:
     """The tracking gate on the six mocap clips and four choreographed ones: the infeasible set's decisions,
     standing still judged on every clip, then training to criterion (resumable across calls with --state)."""
@@ -218,14 +233,17 @@ def train(args) -> dict:
     infeasible = [{"motion": m.name, "reason": check_reference(robot, m).reason} for m in infeasible_set(robot, wave)]
     for row in infeasible:
         print(f"infeasible {row['motion']:10s} {'rejected' if row['reason'] else 'ACCEPTED'}: {row['reason']}")
-    motions = gate_motions(robot)[: args.motions]
+    motions = MOTION_SETS[args.motions_from](robot, args.workers)[: args.motions]
     env = EnvConfig(
         envs_per_motion=args.envs_per_motion, cuda_graph=args.cuda_graph, compile=args.compile,
         solver_iterations=args.solver_iterations, solver_ls_iterations=args.solver_ls_iterations,
     )  # fmt: skip
     budget = 60 * args.minutes
     train_config = TrainConfig(max_iterations=args.iterations, eval_interval=args.eval_interval, time_budget_s=budget)
-    trainer = TrackingTrainer(robot, motions, env, train_config, args.device, args.log_dir, criteria=criteria)
+    init = UniversalWeights.load(UNIVERSAL_WEIGHTS) if args.tracker == "universal" else None
+    trainer = TrackingTrainer(
+        robot, motions, env, train_config, args.device, args.log_dir, criteria=criteria, init=init
+    )
     standing = []
     for m, errors, path in zip(motions, trainer.standing, trainer.env.ref.path_length, strict=True):
         verdict = judge([dict(errors, completed=1.0)], criteria, path, errors)
@@ -245,7 +263,8 @@ def train(args) -> dict:
     for r in results:
         first_pass = next((c["seconds"] / 60 for c in r.curve if c["accepted"]), None)
         rows.append({
-            "motion": r.name, "accepted": r.accepted, "stop": r.stop or "running", "iterations": r.iterations,
+            "motion": r.name, "accepted": r.accepted, "path": r.path, "stop": r.stop or "running",
+            "iterations": r.iterations,
             "minutes": r.seconds / 60, "minutes_to_first_pass": first_pass, **r.evaluation.summary(),
             "reason": r.reason, "sim2sim": r.sim2sim, "curve": r.curve,
         })  # fmt: skip
@@ -258,9 +277,26 @@ def train(args) -> dict:
             f"{row['mpjpe_deg']:7.2f} {row['mbpe_mm']:7.1f} {row['mrpe_cm']:7.2f} {row['mroe_deg']:6.2f}  "
             f"{row['reason'][:80]}"
         )
-    minutes = (time.perf_counter() - start) / 60
-    print(f"{len(motions)} motions × {args.envs_per_motion} envs on one device, {minutes:.1f} min")
-    return {"infeasible": infeasible, "standing": standing, "rows": rows}
+    wall = time.perf_counter() - start
+    print(f"{len(motions)} motions × {args.envs_per_motion} envs on one device, {wall / 60:.1f} min")
+    cost = _cost(rows, args.tracker, wall)
+    print(", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in cost.items()))
+    return {"tracker": args.tracker, "infeasible": infeasible, "standing": standing, "rows": rows, "cost": cost}
+
+
+def _cost(rows: list[dict], tracker: str, wall_s: float) -> dict:
+    """What the accepted motions cost in device time: this call's wall time (evaluations, training and exports of
+    every motion packed in its simulator) per accepted motion, and the median accepted motion's training time.
+    A zero-shot acceptance trains for no time; its cost is its share of the evaluations."""
+    accepted = [r for r in rows if r["accepted"]]
+    paths = {p: sum(r["path"] == p for r in accepted) for p in ("zero_shot", "fine_tune", "scratch")}
+    trained = sorted(60 * r["minutes"] for r in accepted)
+    return {
+        "tracker": tracker, "motions": len(rows), "accepted": len(accepted),
+        **{f"accepted_{p}": n for p, n in paths.items()},
+        "wall_s": wall_s, "device_s_per_accepted": wall_s / len(accepted) if accepted else float("nan"),
+        "median_training_s_of_accepted": trained[len(trained) // 2] if trained else float("nan"),
+    }  # fmt: skip
 
 
 def main() -> None:
@@ -270,7 +306,12 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--envs-per-motion", type=int, default=4096)
-    parser.add_argument("--motions", type=int, default=10)
+    parser.add_argument("--motions", type=int, default=10, help="train: at most this many of the set")
+    sets = "train: the gate's clips (mocap and choreographed), the universal tracker's held-out programs, or both"
+    parser.add_argument("--motions-from", choices=sorted(MOTION_SETS), default="gate", help=sets)
+    starts = "train: from scratch, or from the built-in universal tracker (zero-shot, else fine-tuned)"
+    parser.add_argument("--tracker", choices=["scratch", "universal"], default="scratch", help=starts)
+    parser.add_argument("--workers", type=int, default=1, help="train: processes choreographing held-out programs")
     parser.add_argument("--state", type=Path, help="train: resume from and checkpoint to this file")
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--eval-interval", type=int, default=50)

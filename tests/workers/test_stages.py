@@ -161,7 +161,8 @@ def test_with_the_universal_tracker_a_motion_it_already_tracks_is_accepted_witho
     assert result.outputs["policy_onnx"] == "m00000001/tracking/1/policy.onnx"  # its export, replayed and published
 
 
-def test_an_infeasible_reference_is_rejected_before_any_training(context, store, go2):
+@pytest.mark.parametrize("tracker", ["scratch", "universal"])
+def test_an_infeasible_reference_is_rejected_before_any_training(context, store, go2, tracker):
     import io
 
     import numpy as np
@@ -175,7 +176,7 @@ def test_an_infeasible_reference_is_rejected_before_any_training(context, store,
     write_native(defective_motion("skating", go2, standing, defect_rng(0)), buffer, go2.description.joints)
     key = store.put_bytes("m00000001/extracting/1/motion.npz", buffer.getvalue())
     track = Track()
-    result = track(context("tracking", 1, {"motion": key}, **TINY_TRACKING))
+    result = track(context("tracking", 1, {"motion": key}, tracker=tracker, **TINY_TRACKING))
     assert not result.passed and "skating" in result.reason and result.metrics["stop"] == "infeasible"
     assert track.packer.packs == 0 and not result.outputs  # no simulator was built, no policy published
 
