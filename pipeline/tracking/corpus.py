@@ -1,7 +1,8 @@
 """The universal tracker's motions: random behaviour programs over the whole vocabulary, choreographed by our own
-choreographer, and fast gait-like programs (locomotion behaviours only, quickly); every one must pass the
-tracking gate's feasibility pre-check, so the tracker never learns what the gate would refuse. The shared mocap
-clips are never in it (evaluation only).
+choreographer, fast gait-like programs (locomotion behaviours only, quickly) and runs (trotting or pacing across
+the floor at 0.5–2 m/s, which no filmed behaviour reaches: ``pipeline.generation.choreography.runs``); every one
+must pass the tracking gate's feasibility pre-check, so the tracker never learns what the gate would refuse. The
+shared mocap clips are never in it (evaluation only).
 
 Each program draws from its own seed (``SeedSequence(seed).spawn``), so the corpus is the same whatever the
 number of worker processes.
@@ -13,13 +14,14 @@ import hashlib
 import json
 import pickle
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 from pydantic import ConfigDict
 
 from pipeline.generation.choreography import Choreographer, ChoreographyError
+from pipeline.generation.choreography.runs import RunSettings, run
 from pipeline.motion import Motion
 from pipeline.process_pool import map_in_processes
 from pipeline.prompts.programs import random_program
@@ -40,10 +42,12 @@ class CorpusSettings:
     seed: int = 0
     max_calls: int = 3  # behaviours chained with "then" in one program
     gait_share: float = 0.25  # programs of locomotion behaviours only, all "quickly"
+    run_share: float = 0.0  # runs instead of programs; the built-in tracker's run had none (bench/README)
 
     def __post_init__(self) -> None:
-        if self.programs < 1 or self.max_calls < 1 or not 0.0 <= self.gait_share <= 1.0:
-            raise ValueError("a corpus needs ≥ 1 program of ≥ 1 call, and gait_share in [0, 1]")
+        shares = (self.gait_share, self.run_share)
+        if self.programs < 1 or self.max_calls < 1 or not all(0.0 <= x <= 1.0 for x in shares):
+            raise ValueError("a corpus needs ≥ 1 program of ≥ 1 call, and gait_share and run_share in [0, 1]")
 
 
 @dataclass
@@ -69,6 +73,9 @@ class _ProgramMaker:
         index, seed = item
         rng = np.random.default_rng(seed)
         s = self.settings
+        # No draw without runs: a recipe without them keeps the corpus it had before runs existed.
+        if s.run_share > 0 and rng.random() < s.run_share:
+            return self._run(index, rng)
         gait = rng.random() < s.gait_share
         program = (
             random_program(rng, s.max_calls, self.gaits, tempo="quickly") if gait else random_program(rng, s.max_calls)
@@ -82,6 +89,16 @@ class _ProgramMaker:
         if not decision.passed:
             return f"infeasible: {decision.reason}"
         return chor.motion.with_meta(calls=[asdict(c) for c in program], gait=gait)
+
+    def _run(self, index: int, rng: np.random.Generator) -> Motion | str:
+        try:
+            chor = run(self.choreographer, rng, RunSettings())
+        except ChoreographyError as exc:
+            return f"choreography: {exc}"
+        decision = check_reference(self.robot, chor.motion, self.limits)
+        if not decision.passed:
+            return f"infeasible: {decision.reason}"
+        return replace(chor.motion, name=f"program {index}: {chor.motion.name}").with_meta(calls=[], gait=False)
 
 
 def make_corpus(

@@ -124,19 +124,26 @@ class Choreographer:
         result.motion = Motion(result.motion.states, FPS, name=name or proposal.text[:60], meta=meta)
         return result
 
-    # Assemble signals over the clip, place the feet, solve the legs.
     def _solve(self, segments: list[Segment], total: int, scales: list[float]) -> Choreography:
+        filled = []
+        for seg, amp in zip(segments, scales, strict=True):
+            sig = Signals(seg.frames)
+            PRIMITIVES[seg.call.name](sig, np.linspace(0.0, 1.0, seg.frames), amp, seg.call)
+            filled.append((seg.start, sig))
+        return self.assemble(filled, total, segments)
+
+    def assemble(self, filled: list[tuple[int, Signals]], total: int, segments: list[Segment]) -> Choreography:
+        """Signals laid out at their start frames over a clip of ``total`` frames: the feet placed, the legs solved
+        (``segments``: the behaviours they came from, for the record; none for signals of no behaviour)."""
         dz, pitch, roll, yaw = (np.zeros(total) for _ in range(4))
         shift = np.zeros((total, 2))
         lift = np.zeros((total, 4))
         gesture = np.zeros((total, 4, 3))
         base = np.zeros((total, 3))  # x, y, heading
         steps: list[Step] = []
-        for seg, amp in zip(segments, scales, strict=True):
-            u = np.linspace(0.0, 1.0, seg.frames)
-            sig = Signals(seg.frames)
-            PRIMITIVES[seg.call.name](sig, u, amp, seg.call)
-            sl = slice(seg.start, seg.start + seg.frames)
+        for start, sig in filled:
+            end = start + sig.n
+            sl = slice(start, end)
             dz[sl] += sig.dz
             pitch[sl] += sig.pitch
             roll[sl] += sig.roll
@@ -144,14 +151,14 @@ class Choreographer:
             shift[sl] += sig.shift
             lift[sl] = np.maximum(lift[sl], sig.lift)
             gesture[sl] += sig.gesture
-            origin = base[seg.start - 1] if seg.start > 0 else np.zeros(3)
+            origin = base[start - 1] if start > 0 else np.zeros(3)
             c, s_ = math.cos(origin[2]), math.sin(origin[2])
             travel = sig.travel
             base[sl, 0] = origin[0] + c * travel[:, 0] - s_ * travel[:, 1]
             base[sl, 1] = origin[1] + s_ * travel[:, 0] + c * travel[:, 1]
             base[sl, 2] = origin[2] + travel[:, 2]
-            base[seg.start + seg.frames :] = base[seg.start + seg.frames - 1]
-            steps += [Step(st.leg, st.start + seg.start, st.end + seg.start, st.height, st.lead) for st in sig.steps]
+            base[end:] = base[end - 1]
+            steps += [Step(st.leg, st.start + start, st.end + start, st.height, st.lead) for st in sig.steps]
 
         heading = base[:, 2] + yaw
         cy, sy = np.cos(base[:, 2]), np.sin(base[:, 2])

@@ -54,6 +54,13 @@ def test_the_corpus_is_feasible_choreography_with_fast_gaits(go2, corpus):
     assert all(m.name.startswith("program ") for m in corpus.motions)
 
 
+def test_a_corpus_with_runs_has_feasible_runs_beside_the_programs(go2):
+    with_runs = make_corpus(go2, CorpusSettings(programs=6, seed=3, run_share=0.5))
+    runs = [m for m in with_runs.motions if "run" in m.meta]
+    assert runs and len(runs) < len(with_runs.motions)
+    assert all(check_reference(go2, m).passed and m.name.startswith("program ") for m in runs)
+
+
 @pytest.mark.slow
 def test_the_corpus_does_not_depend_on_the_workers(go2, corpus):
     again = make_corpus(go2, CorpusSettings(programs=6, seed=3, gait_share=0.5), workers=2)
