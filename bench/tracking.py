@@ -10,6 +10,9 @@ terminations, resets), with random actions; env steps are policy steps × envs. 
 gate on the AI4Animation mocap clips (../shared/data/ai4animation_go2, evaluation only) and four
 choreographed clips packed on one device: the infeasible set's decisions, standing still judged on each
 clip, then one policy each trained to criterion (accepted, plateaued or the budget), resumable with --state.
+`--motions-from held-out|both` trains the universal tracker's held-out programs instead or as well, and
+`--tracker universal` starts every policy from the built-in universal weights (zero-shot, else fine-tuned);
+the run ends with the device seconds per accepted motion, so both starts can be compared on one card.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Fast gait-like sequences made procedurally: the poses of a running or turning dog, which the choreography
 (gentle, on-prompt behaviours) never reaches — wide thigh swings, deeply folded knees in swing, bounding pitch,
 faster cycles. Kinematic only (no contact plan): the body is set down so that its lowest landmark touches the
-floor, which is what an image of a gait needs; a tracking reference needs the choreographer.
+floor, which is what an image of a gait needs; a tracking reference needs the choreographer (a running one:
+``pipeline.generation.choreography.runs``).
 """
 
 from __future__ import annotations
