@@ -133,6 +133,8 @@ class PPOConfig:
     __pydantic_config__ = ConfigDict(extra="forbid")
 
     hidden_dims: tuple[int, ...] = (512, 256, 128)
+    # 1: the actor is one MLP; more: a mixture of that many expert MLPs of hidden_dims (pipeline.tracking.experts)
+    experts: int = 1
     init_std: float = 1.0
     clip_param: float = 0.2
     entropy_coef: float = 0.005
@@ -146,6 +148,10 @@ class PPOConfig:
     num_steps_per_env: int = 24
     max_grad_norm: float = 1.0
 
+    def __post_init__(self) -> None:
+        if self.experts < 1:
+            raise ValueError(f"experts must be ≥ 1 (1: one MLP), not {self.experts}")
+
     def runner_cfg(self) -> dict:
         """rsl-rl-lib's runner configuration."""
         model = {
@@ -154,12 +160,15 @@ class PPOConfig:
             "activation": "elu",
             "obs_normalization": True,
         }
+        actor = model if self.experts == 1 else {
+            **model, "class_name": "pipeline.tracking.experts:MixtureModel", "experts": self.experts,
+        }  # fmt: skip
         return {
             "num_steps_per_env": self.num_steps_per_env,
             "save_interval": 10**9,  # we save ourselves
             "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
             "actor": {
-                **model,
+                **actor,
                 "distribution_cfg": {
                     "class_name": "rsl_rl.modules.distribution:GaussianDistribution",
                     "init_std": self.init_std,

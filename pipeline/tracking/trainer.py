@@ -37,6 +37,7 @@ from pipeline.tracking.config import EnvConfig, TrainConfig
 from pipeline.tracking.criteria import ERRORS, PEAKS, WORST_SECOND, TrackingCriteria, Verdict, judge
 from pipeline.tracking.env import TrackingEnv
 from pipeline.tracking.evaluate import Evaluation, evaluate
+from pipeline.tracking.experts import output_layers
 from pipeline.tracking.export import export_policy
 from pipeline.tracking.sim2sim import judge_replay, replay
 from pipeline.tracking.universal_weights import UniversalWeights
@@ -342,9 +343,9 @@ def start_near_zero(runner: OnPolicyRunner) -> None:
     """The actor's mean action starts at ≈ 0: with reference-offset actions the untrained policy then follows
     the reference's joints, and learning starts from that instead of from random offsets."""
     with torch.no_grad():
-        last = runner.alg.get_policy().mlp[-1]
-        last.weight.mul_(0.01)
-        last.bias.zero_()
+        for last in output_layers(runner.alg.get_policy().mlp):
+            last.weight.mul_(0.01)
+            last.bias.zero_()
 
 
 def _plateaued(scores: list[float], window: int, min_gain: float) -> bool:

@@ -48,8 +48,12 @@ class UniversalWeights:
                 f"{env.observation_sizes()} (EnvConfig.future_frames must be "
                 f"{tuple(self.recipe['env']['future_frames'])})"
             )
-        if tuple(ppo.hidden_dims) != self.hidden_dims:
-            raise ValueError(f"the universal tracker's networks are {self.hidden_dims}, not {tuple(ppo.hidden_dims)}")
+        experts = self.recipe["ppo"]["experts"]
+        if (tuple(ppo.hidden_dims), ppo.experts) != (self.hidden_dims, experts):
+            raise ValueError(
+                f"the universal tracker's networks are {self.hidden_dims} with {experts} expert(s) in the actor, not "
+                f"{tuple(ppo.hidden_dims)} with {ppo.experts}"
+            )
 
     def load_into(self, runner: OnPolicyRunner) -> None:
         for module, state in ((runner.alg.actor, self.actor), (runner.alg.critic, self.critic)):
