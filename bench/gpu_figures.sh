@@ -5,7 +5,7 @@
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
 #                             | keypoints [COUNT [STEPS [STATE [CLIPS]]]]
-#                             | universal [MINUTES [PROGRAMS [WORLDS [ITERATIONS [STATE]]]]]
+#                             | universal [MINUTES [PROGRAMS [WORLDS [ITERATIONS [STATE [SETTINGS]]]]]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
@@ -90,11 +90,13 @@ PY
     # with the tree) comes in and goes back as $OUT/universal_state.pt, with the weights as they stand in
     # $OUT/universal.pt. On a machine still warm from the last call, that call's state and corpus (kept in
     # /tmp/unimo_universal) are newer and go on instead. Lines are flushed as they come, so a call cut off at the
-    # device's limit still brings back its log.
-    keep=/tmp/unimo_universal; mkdir -p "$keep"
+    # device's limit still brings back its log. SETTINGS: another recipe (a JSON of UniversalSettings, such as
+    # {"ppo": {"experts": 4}} or {"corpus": {"run_share": 0.2}}), kept apart from the default one's, with a STATE of
+    # its own (a missing STATE starts that run).
+    settings=${7:-}; keep=/tmp/unimo_universal${settings:+_$(basename "$settings" .json)}; mkdir -p "$keep"
     state=${6:-bench/gpu_state/universal_state.pt}; [ -f "$keep/state.pt" ] && state=$keep/state.pt
     [ -f "$state" ] && cp "$state" "$out/universal_state.pt"
-    overrides=()
+    overrides=(); [ -n "$settings" ] && overrides+=(--settings "$settings")
     [ -n "${3:-}" ] && overrides+=(--programs "$3"); [ -n "${4:-}" ] && overrides+=(--worlds "$4")
     [ -n "${5:-}" ] && overrides+=(--iterations "$5")
     python3 -u bench/universal.py "${overrides[@]}" --minutes "${2:-7}" --state "$out/universal_state.pt" \
