@@ -73,32 +73,30 @@ class _ProgramMaker:
         index, seed = item
         rng = np.random.default_rng(seed)
         s = self.settings
-        # No draw without runs: a recipe without them keeps the corpus it had before runs existed.
-        if s.run_share > 0 and rng.random() < s.run_share:
-            return self._run(index, rng)
+        try:
+            # No draw without runs: a recipe without them keeps the corpus it had before runs existed.
+            if s.run_share > 0 and rng.random() < s.run_share:
+                motion = self._run(index, rng)
+            else:
+                motion = self._program(index, rng)
+        except ChoreographyError as exc:
+            return f"choreography: {exc}"
+        decision = check_reference(self.robot, motion, self.limits)
+        return motion if decision.passed else f"infeasible: {decision.reason}"
+
+    def _program(self, index: int, rng: np.random.Generator) -> Motion:
+        s = self.settings
         gait = rng.random() < s.gait_share
         program = (
             random_program(rng, s.max_calls, self.gaits, tempo="quickly") if gait else random_program(rng, s.max_calls)
         )
         proposal = Proposal.of(program)
-        try:
-            chor = self.choreographer(proposal, name=f"program {index}: {proposal.text}", seed=int(rng.integers(2**31)))
-        except ChoreographyError as exc:
-            return f"choreography: {exc}"
-        decision = check_reference(self.robot, chor.motion, self.limits)
-        if not decision.passed:
-            return f"infeasible: {decision.reason}"
+        chor = self.choreographer(proposal, name=f"program {index}: {proposal.text}", seed=int(rng.integers(2**31)))
         return chor.motion.with_meta(calls=[asdict(c) for c in program], gait=gait)
 
-    def _run(self, index: int, rng: np.random.Generator) -> Motion | str:
-        try:
-            chor = run(self.choreographer, rng, RunSettings())
-        except ChoreographyError as exc:
-            return f"choreography: {exc}"
-        decision = check_reference(self.robot, chor.motion, self.limits)
-        if not decision.passed:
-            return f"infeasible: {decision.reason}"
-        return replace(chor.motion, name=f"program {index}: {chor.motion.name}").with_meta(calls=[], gait=False)
+    def _run(self, index: int, rng: np.random.Generator) -> Motion:
+        motion = run(self.choreographer, rng, RunSettings()).motion
+        return replace(motion, name=f"program {index}: {motion.name}").with_meta(calls=[], gait=False)
 
 
 def make_corpus(
