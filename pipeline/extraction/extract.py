@@ -33,9 +33,10 @@ class ExtractionSettings:
     device: str = "auto"
     fit: FitSettings = field(default_factory=FitSettings)
     # Frames through the keypoint model at once (KeypointDetector.track). 1: every crop follows the frame just
-    # before, one forward a frame; more: three batched passes, which a GPU needs. 1 by default: batches of 16 lost
-    # the robot on a gate-benchmark clip that one crop a frame follows (bench/README.md, "Batched detection").
-    detect_batch: int = 1
+    # before, one forward a frame; more: the robot followed on every other frame, then every frame in batches,
+    # which a GPU needs. 16 on every device: as accurate as one crop a frame or more on every set measured, the gate
+    # benchmark included (bench/README.md, "Batched detection that keeps up").
+    detect_batch: int = 16
     # Clips of one actor fitted in one problem (workers.packing): None is GPU_PACK on a GPU and 1 on the CPU.
     # A clip waits up to pack_wait_s for others to fill its pack.
     pack: int | None = None

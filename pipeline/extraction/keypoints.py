@@ -272,60 +272,72 @@ class KeypointDetector:
         padding: float = 1.3,
         min_confidence: float = 0.2,
         batch: int = 1,
-        locate_padding: float = 2.6,
-        refinements: int = 2,
+        locate_every: int = 2,
+        locate_padding: float = 1.6,
+        refinements: int = 1,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
         expected landmark pixels of frame 0 (the canonical standing pose projected by the camera).
 
         With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it, moved on by the
         robot's image velocity. With more, frames go through the model ``batch`` at a time (one forward for many
-        crops, which a GPU needs): a first pass locates the robot in crops ``locate_padding`` wide around the
-        landmarks last found before the batch, moved on likewise (wide, because the velocity is up to a batch old),
-        then each of ``refinements`` passes crops every frame around its own landmarks of the pass before (the first
-        alone leaves the wide crops' error)."""
+        crops, which a GPU needs): the robot is first followed that way on every ``locate_every``-th frame, in
+        crops ``locate_padding`` wide (a crop at a time, so that a robot speeding up is never cropped by a guess a
+        whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
+        those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
+        around its own landmarks of the pass before."""
         if batch == 1:
-            return self._follow(frames, first, padding, min_confidence, 1)
-        keypoints, confidence = self._follow(frames, first, locate_padding, min_confidence, batch)
+            return self._follow(frames, first, padding, min_confidence, np.arange(len(frames)))
+        located = np.unique(np.r_[np.arange(0, len(frames), locate_every), len(frames) - 1])
+        k, c = self._follow(frames, first, locate_padding, min_confidence, located)
+        # Each frame's crop between two located frames: their boxes, interpolated.
+        placed = np.stack([crop_box(p, padding) for p in _confident(k, c, min_confidence)])
+        t = np.arange(len(frames))
+        boxes = np.stack([np.interp(t, located, placed[:, i]) for i in range(4)], axis=1)
+        keypoints, confidence = self._detect_all(frames, boxes, batch)
         for _ in range(refinements):
             boxes = np.stack([crop_box(p, padding) for p in _confident(keypoints, confidence, min_confidence)])
-            keypoints = np.zeros_like(keypoints)
-            for start in range(0, len(frames), batch):
-                end = min(start + batch, len(frames))
-                crops = np.stack([crop_image(frames[t], boxes[t], self.config.crop) for t in range(start, end)])
-                pixels, confidence[start:end] = self.detect_crops(crops)
-                box = boxes[start:end, None]
-                keypoints[start:end] = pixels * box[..., 2:3] / self.config.crop + box[..., :2]
+            keypoints, confidence = self._detect_all(frames, boxes, batch)
         return keypoints, confidence
 
+    def _detect_all(self, frames: np.ndarray, boxes: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every frame's landmarks in its crop, ``batch`` crops a forward."""
+        found = [
+            self._detect_boxes(frames, span, boxes[span])
+            for span in np.array_split(np.arange(len(frames)), range(batch, len(frames), batch))
+        ]
+        return np.concatenate([k for k, _ in found]), np.concatenate([c for _, c in found])
+
+    def _detect_boxes(self, frames: np.ndarray, span: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The landmarks of frames ``span`` in their crops ``boxes`` (one forward), in frame pixels."""
+        crops = np.stack([crop_image(frames[t], box, self.config.crop) for t, box in zip(span, boxes, strict=True)])
+        pixels, confidence = self.detect_crops(crops)
+        return pixels * boxes[:, None, 2:3] / self.config.crop + boxes[:, None, :2], confidence
+
     def _follow(
-        self, frames: np.ndarray, first: np.ndarray, padding: float, min_confidence: float, batch: int
+        self, frames: np.ndarray, first: np.ndarray, padding: float, min_confidence: float, times: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Frames ``batch`` at a time, each cropped around the landmarks of the last frame found before its batch,
+        """Frames ``times`` one at a time, each cropped around the landmarks of the last frame found before it,
         moved on by the robot's image velocity since then: a running robot moves further between frames than the
         training crops' centring error, and a crop that lags it loses it (bench/README.md, "A running robot")."""
-        keypoints = np.zeros((len(frames), len(self.landmarks), 2))
-        confidence = np.zeros((len(frames), len(self.landmarks)))
+        keypoints = np.zeros((len(times), len(self.landmarks), 2))
+        confidence = np.zeros((len(times), len(self.landmarks)))
         found_at, found, good = -1, np.asarray(first, dtype=np.float64), np.ones(len(first), dtype=bool)
         velocity = np.zeros(2)  # pixels a frame
-        for start in range(0, len(frames), batch):
-            span = range(start, min(start + batch, len(frames)))
-            boxes = np.stack([crop_box(found[good] + velocity * (t - found_at), padding) for t in span])
-            crops = np.stack([crop_image(frames[t], box, self.config.crop) for t, box in zip(span, boxes, strict=True)])
-            pixels, conf = self.detect_crops(crops)
-            keypoints[span] = pixels * boxes[:, None, 2:3] / self.config.crop + boxes[:, None, :2]
-            confidence[span] = conf
-            for t in span:
-                now = confidence[t] >= min_confidence
-                if now.sum() < 4:
-                    continue
-                if found_at >= 0 and (both := now & good).sum() >= 4:
-                    # The median landmark's motion is the body's, not a swinging limb's; averaged with the velocity
-                    # before, since a bouncing gait reverses its image motion every few frames (a pronk's crops
-                    # overshot it: bench/README.md, "A running robot").
-                    moved = np.median(keypoints[t][both] - found[both], axis=0) / (t - found_at)
-                    velocity = 0.5 * velocity + 0.5 * moved
-                found_at, found, good = t, keypoints[t], now
+        for i, t in enumerate(times):
+            box = crop_box(found[good] + velocity * (t - found_at), padding)
+            k, c = self._detect_boxes(frames, np.array([t]), box[None])
+            keypoints[i], confidence[i] = k[0], c[0]
+            now = c[0] >= min_confidence
+            if now.sum() < 4:
+                continue
+            if found_at >= 0 and (both := now & good).sum() >= 4:
+                # The median landmark's motion is the body's, not a swinging limb's; averaged with the velocity
+                # before, since a bouncing gait reverses its image motion every few frames (a pronk's crops
+                # overshot it: bench/README.md, "A running robot").
+                moved = np.median(k[0][both] - found[both], axis=0) / (t - found_at)
+                velocity = 0.5 * velocity + 0.5 * moved
+            found_at, found, good = t, k[0], now
         return keypoints, confidence
 
 

@@ -178,9 +178,8 @@ def test_the_built_in_model_finds_the_landmarks_of_a_render(go2, batch):
 
 
 def test_batched_crops_follow_a_robot_that_crosses_a_batch_s_width_of_frame(go2):
-    """Crops of a batch lag the robot by up to the batch; the refining passes re-centre every crop on its own
-    frame, so a robot sliding 2.6 cm a frame (9 px, 108 px a batch) is found as well as one crop at a time finds
-    it. (At twice that speed a batch of 12 loses frames: bench/README.md, "Batched detection".)"""
+    """Frames go through the model a batch at a time, in fewer forwards than frames (what a GPU needs), and a
+    robot sliding 2.6 cm a frame (9 px, 108 px a batch) is found as well as one crop at a time finds it."""
     from pipeline.extraction.weights import DEFAULT_CHECKPOINT
     from pipeline.generation.render import SceneRenderer
     from pipeline.robot.kinematics import ForwardKinematics
@@ -192,20 +191,26 @@ def test_batched_crops_follow_a_robot_that_crosses_a_batch_s_width_of_frame(go2)
     truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
     with SceneRenderer(go2) as renderer:
         frames = np.stack([renderer.render(s) for s in states])
+    forwards = []
+    detect_crops = detector.detect_crops
+    detector.detect_crops = lambda crops: forwards.append(len(crops)) or detect_crops(crops)
     errors = {}
     for batch in (1, 12):
+        forwards.clear()
         found, confidence = detector.track(frames, truth[0], batch=batch)
         assert (confidence > 0.5).mean() > 0.95
         errors[batch] = np.median(np.linalg.norm(found - truth, axis=-1))
-    lagging, _ = detector.track(frames, truth[0], batch=12, refinements=0)
+        # Batches of 12: the robot followed on frames 0, 2, … 22 and 23, then two passes of two batches.
+        assert len(forwards) == (len(frames) if batch == 1 else 13 + 2 * 2), forwards
     assert errors[12] < 3.0 and errors[12] < 1.5 * errors[1], errors
-    assert np.median(np.linalg.norm(lagging - truth, axis=-1)) > 3 * errors[12], "the refinement is what re-centres"
 
 
-def test_one_crop_a_frame_keeps_up_with_a_robot_that_runs(go2):
+@pytest.mark.parametrize("batch", [1, 16])
+def test_crops_keep_up_with_a_robot_that_runs(go2, batch):
     """Each crop is moved on by the robot's image velocity, so a robot crossing the view at 10 cm a frame (2.4 m/s
     at 24 fps, 65 px a frame) stays centred in its crops. Cropped where it was a frame before, it fell out of them
-    (median 6.1 px, a fifth of the landmarks unsure)."""
+    (median 6.1 px, a fifth of the landmarks unsure); batches cropped by a guess a batch old lost 16 % of the
+    frames at a third of that speed. Batches now follow the robot a crop at a time on every other frame."""
     from pipeline.extraction.weights import DEFAULT_CHECKPOINT
     from pipeline.generation.render import SceneRenderer
     from pipeline.robot.kinematics import ForwardKinematics
@@ -218,7 +223,7 @@ def test_one_crop_a_frame_keeps_up_with_a_robot_that_runs(go2):
     truth = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(states)).numpy())
     with SceneRenderer(go2) as renderer:
         frames = np.stack([renderer.render(s) for s in states])
-    found, confidence = detector.track(frames, truth[0])
+    found, confidence = detector.track(frames, truth[0], batch=batch)
     assert (confidence > 0.5).mean() > 0.95
     assert np.median(np.linalg.norm(found - truth, axis=-1)) < 3.0
 
