@@ -31,7 +31,7 @@ tree=$(git ls-files -z | du -cb --files0-from=- | tail -1 | cut -f1)
 split -b $(( 62 * 1048576 - tree )) -d "$work/site.tar.xz" .devwheels/part_
 n=0
 for p in .devwheels/part_*; do mkdir -p ".devwheels/c$n" && mv "$p" ".devwheels/c$n/"; n=$((n+1)); done
-mkdir -p .devwheels/ffmpeg && tar cf - -C "$work" ffmpeg | xz -T0 -6 > .devwheels/ffmpeg/ffmpeg.tar.xz
+mkdir -p .devwheels/ffmpeg && tar cf - -C "$work" ffmpeg | xz -T0 -9e > .devwheels/ffmpeg/ffmpeg.tar.xz
 grep -qx '/.devwheels/' .git/info/exclude 2>/dev/null || echo '/.devwheels/' >> .git/info/exclude
 rm -rf "$work"
 echo "$n parts in .devwheels/c0..c$((n-1)); carry one per call, back to back (the machine goes 30 s after a call)"
