@@ -286,7 +286,7 @@ class KeypointDetector:
         whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
         those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
         around its own landmarks of the pass before."""
-        if batch == 1:
+        if batch == 1 or not len(frames):
             return self._follow(frames, first, padding, min_confidence, np.arange(len(frames)))
         located = np.unique(np.r_[np.arange(0, len(frames), locate_every), len(frames) - 1])
         k, c = self._follow(frames, first, locate_padding, min_confidence, located)
