@@ -37,12 +37,13 @@ case "$1" in
     # (each motion's verdict, exports replayed in plain MuJoCo) at ITERATIONS (default the paper's 3,000).
     # TRACKER (scratch, the default, or universal: zero-shot, else fine-tuned from the built-in weights) and SET
     # (gate, held-out: the universal tracker's 20 unseen programs, or both) give #23's fine-tune-against-scratch
-    # figures: the same set each way, one after the other on the same card, each with its own STATE. ENVS (default
-    # 4,096) envs a motion and an evaluation every EVAL iterations (default 50) fit a set of 30 into a call.
+    # figures: the same set each way, one after the other on the same card, each with its own STATE. Fewer ENVS a
+    # motion (default 4,096) and a shorter EVAL interval (default 50) let both fit one call (bench/README.md).
     state=${3:-.gpu_state/state.pt}; [ -f "$state" ] && cp "$state" "$out/state.pt"
     python3 -u bench/tracking.py train --motions 30 --motions-from "${6:-gate}" --tracker "${5:-scratch}" \
       --workers "$(nproc)" --envs-per-motion "${7:-4096}" --eval-interval "${8:-50}" --minutes "${2:-8}" \
-      --state "$out/state.pt" --iterations "${4:-3000}" --log-dir "/tmp/gate_runs_${5:-scratch}" --json "$out/gate.json" 2>&1 \
+      --state "$out/state.pt" --iterations "${4:-3000}" --log-dir "/tmp/gate_runs_${5:-scratch}" \
+      --json "$out/gate.json" 2>&1 \
       | grep --line-buffered -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
   keypoints)
     # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000) rendered on every core, the
