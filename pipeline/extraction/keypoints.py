@@ -302,10 +302,8 @@ class KeypointDetector:
 
     def _detect_all(self, frames: np.ndarray, boxes: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
         """Every frame's landmarks in its crop, ``batch`` crops a forward."""
-        found = [
-            self._detect_boxes(frames, span, boxes[span])
-            for span in np.array_split(np.arange(len(frames)), range(batch, len(frames), batch))
-        ]
+        spans = [np.arange(start, min(start + batch, len(frames))) for start in range(0, len(frames), batch)]
+        found = [self._detect_boxes(frames, span, boxes[span]) for span in spans]
         return np.concatenate([k for k, _ in found]), np.concatenate([c for _, c in found])
 
     def _detect_boxes(self, frames: np.ndarray, span: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
