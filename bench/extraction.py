@@ -14,8 +14,8 @@ MPJPE < 5°, root position < 3 cm):
         [--keep DIR | --clips-from DIR]
 
 ``--keep`` films the clips into a folder that ``--clips-from`` extracts later, on another machine (a GPU host
-without a renderer). Seconds are detection and fit, also given apart; with ``--pack`` a clip's fit seconds are its
-share of its pack's.
+without a renderer). Seconds are detection and fit, also given apart; with ``--pack`` a clip's detect and fit
+seconds are its share of its pack's (detected together, then fitted together).
 
 Both sets are rendered in the chosen look of the built-in Go2 (its meshes by default). ``swapped`` is the share of
 frames in view where a left/right leg pair came out exchanged. ``detect_px`` is the detector's own error, its
@@ -35,6 +35,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -45,12 +46,12 @@ from shared_data import MOCAP  # bench/shared_data.py, beside this script
 
 import pipeline  # noqa: F401
 from pipeline import rotations as rot
-from pipeline.extraction.extract import Extraction, ExtractionSettings, detect, fit_detections
+from pipeline.extraction.extract import Extraction, ExtractionSettings, detect_many, fit_detections
 from pipeline.extraction.fitting import FitSettings
 from pipeline.extraction.keypoints import KeypointDetector
 from pipeline.generation.backend import SimGenerator, film
 from pipeline.generation.gaits import PATTERNS, GaitSettings, gait_sequence, travelling
-from pipeline.generation.video_io import VideoMeta, read_video, write_mp4
+from pipeline.generation.video_io import VideoMeta, read_clip, read_video, write_mp4
 from pipeline.motion import Motion
 from pipeline.motion.formats import read_motions
 from pipeline.motion.formats.ai4animation import read_ai4animation
@@ -177,7 +178,7 @@ def main() -> None:
         "--detect-batch", type=int, default=ExtractionSettings.detect_batch, help="frames through the model at once"
     )
     parser.add_argument("--bfloat16", action="store_true", help="the keypoint model in bfloat16")
-    parser.add_argument("--pack", type=int, default=1, help="clips fitted together in one problem (the GPU's way)")
+    parser.add_argument("--pack", type=int, default=1, help="clips detected together and fitted in one problem (the GPU's way)")
     parser.add_argument("--keep", type=Path, help="film the clips into this folder (with clips.json) and keep them")
     parser.add_argument("--clips-from", type=Path, help="extract the clips a --keep run filmed instead of filming")
     args = parser.parse_args()
@@ -226,15 +227,15 @@ def main() -> None:
     else:
         folder = args.clips_from
         clips = json.loads((folder / "clips.json").read_text())
-    detections = []
-    for clip in clips:
-        made = folder / clip["dir"]
-        detections.append(
-            detect(robot, detector, made / "video.mp4", VideoMeta.read(made / "video.json"), args.detect_batch)
-        )
-    # Clips fitted --pack at a time, as the extraction actor packs the clips that arrive together.
-    extractions = [e for i in range(0, len(detections), args.pack)
-                   for e in fit_detections(robot, detections[i : i + args.pack], settings, args.device)]  # fmt: skip
+    # Clips detected and fitted --pack at a time, as the extraction actor packs the clips that arrive together.
+    extractions = []
+    for i in range(0, len(clips), args.pack):
+        read = []
+        for clip in clips[i : i + args.pack]:
+            started, meta = time.perf_counter(), VideoMeta.read(folder / clip["dir"] / "video.json")
+            read.append((read_clip(folder / clip["dir"] / "video.mp4", meta), meta, time.perf_counter() - started))
+        found = detect_many(robot, detector, [(f, m) for f, m, _ in read], args.detect_batch, [r for *_, r in read])
+        extractions += fit_detections(robot, found, settings, args.device)
     for clip, extraction in zip(clips, extractions, strict=True):
         (truth,) = read_motions(folder / clip["dir"] / "truth.npz")
         rows.append(measure(clip["name"], extraction, truth, clip["skip"]))

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import functools
 import json
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -21,7 +23,7 @@ from pipeline.alignment.decode import decode
 from pipeline.alignment.gate import AlignmentSettings, alignment_gate
 from pipeline.alignment.recogniser import Recogniser, RecogniserError
 from pipeline.devices import resolve_device
-from pipeline.extraction.extract import Detection, Extraction, ExtractionSettings, detect, fit_detections
+from pipeline.extraction.extract import Detection, Extraction, ExtractionSettings, detect_many, fit_detections
 from pipeline.extraction.fit_file import FitFileError, FitRecord, load_fit, save_fit
 from pipeline.gates.geometric import geometric_gate
 from pipeline.gates.screening import (
@@ -149,22 +151,33 @@ class Extract:
             return self.packer.submit(_Clip(ctx, io_, video, meta), key, s.pack_size(device), s.pack_wait_s)
 
     def _extract(self, clips: list[_Clip]) -> list[StageResult | BaseException]:
-        """A pack of clips: each read and detected in turn (one clip's frames in memory at a time), then all
+        """A pack of clips: read, detected together (``detect_many``: every clip's frames in memory at once), then
         fitted together. A clip that cannot be read is rejected alone, and an error is only its own clip's."""
         s: ExtractionSettings = clips[0].ctx.settings
         device = resolve_device(s.device)
         robot = clips[0].io.robot
         detector = self._detector(clips[0].ctx, device)
         results: dict[int, StageResult | BaseException] = {}
-        detections = {}
+        read: dict[int, tuple[np.ndarray, VideoMeta, float]] = {}
         for i, clip in enumerate(clips):
+            started = time.perf_counter()
             try:
-                detections[i] = detect(robot, detector, clip.video, clip.meta, s.detect_batch)
+                read[i] = (read_clip(clip.video, clip.meta), clip.meta, time.perf_counter() - started)
             except VideoError as exc:
                 results[i] = StageResult(passed=False, reason=str(exc))
             except Exception as exc:  # this clip's try fails (and is retried); the others go on
                 results[i] = exc
-        fitted = _fit_pack(robot, detections, s, device)
+        detections = _together_else_alone(
+            read,
+            lambda pack: detect_many(
+                robot, detector, [(f, m) for f, m, _ in pack], s.detect_batch, [r for *_, r in pack]
+            ),
+        )
+        results.update({i: d for i, d in detections.items() if isinstance(d, BaseException)})
+        fitted = _together_else_alone(
+            {i: d for i, d in detections.items() if isinstance(d, Detection)},
+            lambda found: fit_detections(robot, found, s.fit, device),
+        )
         ok = sum(not isinstance(f, BaseException) for f in fitted.values())
         for i, extraction in fitted.items():
             try:
@@ -189,24 +202,29 @@ class Extract:
         return StageResult(outputs=io_.outputs, metrics={**extraction.fit.stats, "device": device, "packed": packed})
 
 
-def _fit_pack(
-    robot, detections: dict[int, Detection], s: ExtractionSettings, device: str
-) -> dict[int, Extraction | BaseException]:
-    """The clips fitted together; where that fails, each alone (the same fit), so that an error is one clip's."""
-    if not detections:
+Item = TypeVar("Item")
+Done = TypeVar("Done")
+
+
+def _together_else_alone(
+    items: dict[int, Item], run: Callable[[list[Item]], list[Done]]
+) -> dict[int, Done | BaseException]:
+    """``run`` on all the items at once (a pack); where that fails, on each alone (the same result), so that an error
+    is one item's."""
+    if not items:
         return {}
     try:
-        return dict(zip(detections, fit_detections(robot, list(detections.values()), s.fit, device), strict=True))
+        return dict(zip(items, run(list(items.values())), strict=True))
     except Exception as exc:
-        if len(detections) == 1:
-            return {i: exc for i in detections}
-    fitted: dict[int, Extraction | BaseException] = {}
-    for i, detection in detections.items():
+        if len(items) == 1:
+            return {i: exc for i in items}
+    done: dict[int, Done | BaseException] = {}
+    for i, item in items.items():
         try:
-            fitted[i] = fit_detections(robot, [detection], s.fit, device)[0]
+            done[i] = run([item])[0]
         except Exception as exc:
-            fitted[i] = exc
-    return fitted
+            done[i] = exc
+    return done
 
 
 class SemanticGate:

@@ -81,14 +81,30 @@ def detect(
 ) -> Detection:
     started = time.perf_counter()
     frames = read_clip(video, meta)
-    read_at = time.perf_counter()
+    return detect_many(robot, detector, [(frames, meta)], detect_batch, [time.perf_counter() - started])[0]
+
+
+def detect_many(
+    robot: Robot,
+    detector: KeypointDetector,
+    clips: list[tuple[np.ndarray, VideoMeta]],
+    detect_batch: int = ExtractionSettings.detect_batch,
+    read_s: list[float] | None = None,
+) -> list[Detection]:
+    """Clips' landmarks found together (``KeypointDetector.track_many``: a pack of clips takes one clip's sequential
+    forwards); each clip's ``detect`` seconds are its share. ``read_s``: the seconds each clip took to read."""
     if detector.landmarks != list(robot.description.landmark_names):
         raise ValueError("the keypoint model was trained for another landmark set")
+    started = time.perf_counter()
     fk = ForwardKinematics(robot, dtype=torch.float64)
-    first = meta.camera_model().project_np(fk.landmarks(torch.as_tensor(robot.default_state())).numpy())  # standing
-    keypoints, confidence = detector.track(frames, first, batch=detect_batch)
-    seconds = {"read": read_at - started, "detect": time.perf_counter() - read_at}
-    return Detection(ClipLandmarks(np.asarray(keypoints), confidence, meta.fps), meta, seconds)
+    standing = fk.landmarks(torch.as_tensor(robot.default_state())).numpy()
+    firsts = [meta.camera_model().project_np(standing) for _, meta in clips]
+    tracked = detector.track_many([frames for frames, _ in clips], firsts, batch=detect_batch)
+    share = (time.perf_counter() - started) / max(len(clips), 1)
+    return [
+        Detection(ClipLandmarks(keypoints, confidence, meta.fps), meta, {"read": read, "detect": share})
+        for (_, meta), (keypoints, confidence), read in zip(clips, tracked, read_s or [0.0] * len(clips), strict=True)
+    ]
 
 
 def fit_detections(

@@ -11,7 +11,7 @@ weights.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -286,57 +286,132 @@ class KeypointDetector:
         whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
         those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
         around its own landmarks of the pass before."""
-        if batch == 1 or not len(frames):
-            return self._follow(frames, first, padding, min_confidence, np.arange(len(frames)))
-        located = np.unique(np.r_[np.arange(0, len(frames), locate_every), len(frames) - 1])
-        k, c = self._follow(frames, first, locate_padding, min_confidence, located)
-        # Each frame's crop between two located frames: their boxes, interpolated.
-        placed = np.stack([crop_box(p, padding) for p in _confident(k, c, min_confidence)])
-        t = np.arange(len(frames))
-        boxes = np.stack([np.interp(t, located, placed[:, i]) for i in range(4)], axis=1)
-        keypoints, confidence = self._detect_all(frames, boxes, batch)
+        settings = (padding, min_confidence, batch, locate_every, locate_padding, refinements)
+        return self.track_many([frames], [first], *settings)[0]
+
+    def track_many(
+        self,
+        clips: Sequence[np.ndarray],
+        firsts: Sequence[np.ndarray],
+        padding: float = 1.3,
+        min_confidence: float = 0.2,
+        batch: int = 1,
+        locate_every: int = 2,
+        locate_padding: float = 1.6,
+        refinements: int = 1,
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``track`` for several clips at once, each as it would be alone: the frames that clips follow one at a
+        time share forwards (a clip each), so a pack takes one clip's sequential forwards, and the batched passes
+        take ``batch`` crops of any clips a forward. Every clip's frames are in memory together."""
+        if len(clips) != len(firsts):
+            raise ValueError("one first pose a clip")
+        empty = (np.zeros((0, len(self.landmarks), 2)), np.zeros((0, len(self.landmarks))))
+        live = [n for n, frames in enumerate(clips) if len(frames)]
+        found: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if live:
+            frames = [clips[n] for n in live]
+            first = [np.asarray(firsts[n], dtype=np.float64) for n in live]
+            if batch == 1:
+                tracked = self._follow(frames, first, padding, min_confidence, [np.arange(len(f)) for f in frames])
+            else:
+                tracked = self._locate_then_batch(frames, first, padding, min_confidence, batch, locate_every,
+                                                  locate_padding, refinements)  # fmt: skip
+            found = dict(zip(live, tracked, strict=True))
+        return [found.get(n, empty) for n in range(len(clips))]
+
+    def _locate_then_batch(
+        self,
+        clips: list[np.ndarray],
+        firsts: list[np.ndarray],
+        padding: float,
+        min_confidence: float,
+        batch: int,
+        locate_every: int,
+        locate_padding: float,
+        refinements: int,
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        located = [np.unique(np.r_[np.arange(0, len(f), locate_every), len(f) - 1]) for f in clips]
+        boxes = []
+        for times, (k, c), frames in zip(
+            located, self._follow(clips, firsts, locate_padding, min_confidence, located), clips, strict=True
+        ):
+            # Each frame's crop between two located frames: their boxes, interpolated.
+            placed = np.stack([crop_box(p, padding) for p in _confident(k, c, min_confidence)])
+            t = np.arange(len(frames))
+            boxes.append(np.stack([np.interp(t, times, placed[:, i]) for i in range(4)], axis=1))
+        found = self._detect_all(clips, boxes, batch)
         for _ in range(refinements):
-            boxes = np.stack([crop_box(p, padding) for p in _confident(keypoints, confidence, min_confidence)])
-            keypoints, confidence = self._detect_all(frames, boxes, batch)
-        return keypoints, confidence
+            boxes = [np.stack([crop_box(p, padding) for p in _confident(k, c, min_confidence)]) for k, c in found]
+            found = self._detect_all(clips, boxes, batch)
+        return found
 
-    def _detect_all(self, frames: np.ndarray, boxes: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
-        """Every frame's landmarks in its crop, ``batch`` crops a forward."""
-        spans = [np.arange(start, min(start + batch, len(frames))) for start in range(0, len(frames), batch)]
-        found = [self._detect_boxes(frames, span, boxes[span]) for span in spans]
-        return np.concatenate([k for k, _ in found]), np.concatenate([c for _, c in found])
+    def _detect_all(
+        self, clips: list[np.ndarray], boxes: list[np.ndarray], batch: int
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Every frame's landmarks in its crop (``boxes``: a clip's, a frame each), ``batch`` crops a forward."""
+        frames = [(n, t) for n, f in enumerate(clips) for t in range(len(f))]
+        every_box = np.concatenate(boxes)
+        found = [
+            self._detect_boxes(
+                [clips[n][t] for n, t in frames[start : start + batch]], every_box[start : start + batch]
+            )
+            for start in range(0, len(frames), batch)
+        ]
+        keypoints, confidence = np.concatenate([k for k, _ in found]), np.concatenate([c for _, c in found])
+        ends = np.cumsum([len(f) for f in clips])
+        return list(zip(np.split(keypoints, ends[:-1]), np.split(confidence, ends[:-1]), strict=True))
 
-    def _detect_boxes(self, frames: np.ndarray, span: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The landmarks of frames ``span`` in their crops ``boxes`` (one forward), in frame pixels."""
-        crops = np.stack([crop_image(frames[t], box, self.config.crop) for t, box in zip(span, boxes, strict=True)])
+    def _detect_boxes(self, images: list[np.ndarray], boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The landmarks of ``images`` in their crops ``boxes`` (one forward), in frame pixels."""
+        crops = np.stack([crop_image(image, box, self.config.crop) for image, box in zip(images, boxes, strict=True)])
         pixels, confidence = self.detect_crops(crops)
         return pixels * boxes[:, None, 2:3] / self.config.crop + boxes[:, None, :2], confidence
 
     def _follow(
-        self, frames: np.ndarray, first: np.ndarray, padding: float, min_confidence: float, times: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Frames ``times`` one at a time, each cropped around the landmarks of the last frame found before it,
-        moved on by the robot's image velocity since then: a running robot moves further between frames than the
-        training crops' centring error, and a crop that lags it loses it (bench/README.md, "A running robot")."""
-        keypoints = np.zeros((len(times), len(self.landmarks), 2))
-        confidence = np.zeros((len(times), len(self.landmarks)))
-        found_at, found, good = -1, np.asarray(first, dtype=np.float64), np.ones(len(first), dtype=bool)
-        velocity = np.zeros(2)  # pixels a frame
-        for i, t in enumerate(times):
-            box = crop_box(found[good] + velocity * (t - found_at), padding)
-            k, c = self._detect_boxes(frames, np.array([t]), box[None])
-            keypoints[i], confidence[i] = k[0], c[0]
-            now = c[0] >= min_confidence
-            if now.sum() < 4:
-                continue
-            if found_at >= 0 and (both := now & good).sum() >= 4:
-                # The median landmark's motion is the body's, not a swinging limb's; averaged with the velocity
-                # before, since a bouncing gait reverses its image motion every few frames (a pronk's crops
-                # overshot it: bench/README.md, "A running robot").
-                moved = np.median(k[0][both] - found[both], axis=0) / (t - found_at)
-                velocity = 0.5 * velocity + 0.5 * moved
-            found_at, found, good = t, k[0], now
-        return keypoints, confidence
+        self,
+        clips: list[np.ndarray],
+        firsts: list[np.ndarray],
+        padding: float,
+        min_confidence: float,
+        times: list[np.ndarray],
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each clip's frames ``times`` one at a time, each cropped where its ``_Follower`` expects the robot; the
+        clips' i-th frames go through one forward together."""
+        followers = [_Follower(first) for first in firsts]
+        found = [(np.zeros((len(t), len(self.landmarks), 2)), np.zeros((len(t), len(self.landmarks)))) for t in times]
+        for i in range(max(len(t) for t in times)):
+            live = [n for n, t in enumerate(times) if i < len(t)]
+            boxes = np.stack([followers[n].box(times[n][i], padding) for n in live])
+            k, c = self._detect_boxes([clips[n][times[n][i]] for n in live], boxes)
+            for j, n in enumerate(live):
+                found[n][0][i], found[n][1][i] = k[j], c[j]
+                followers[n].saw(times[n][i], k[j], c[j], min_confidence)
+        return found
+
+
+class _Follower:
+    """Where one clip's robot is expected, as it is followed frame by frame: around the landmarks of the last frame
+    found, moved on by the robot's image velocity since then. A running robot moves further between frames than the
+    training crops' centring error, and a crop that lags it loses it (bench/README.md, "A running robot")."""
+
+    def __init__(self, first: np.ndarray):
+        self.found_at, self.found, self.good = -1, first, np.ones(len(first), dtype=bool)
+        self.velocity = np.zeros(2)  # pixels a frame
+
+    def box(self, t: int, padding: float) -> np.ndarray:
+        return crop_box(self.found[self.good] + self.velocity * (t - self.found_at), padding)
+
+    def saw(self, t: int, keypoints: np.ndarray, confidence: np.ndarray, min_confidence: float) -> None:
+        now = confidence >= min_confidence
+        if now.sum() < 4:
+            return
+        if self.found_at >= 0 and (both := now & self.good).sum() >= 4:
+            # The median landmark's motion is the body's, not a swinging limb's; averaged with the velocity
+            # before, since a bouncing gait reverses its image motion every few frames (a pronk's crops
+            # overshot it: bench/README.md, "A running robot").
+            moved = np.median(keypoints[both] - self.found[both], axis=0) / (t - self.found_at)
+            self.velocity = 0.5 * self.velocity + 0.5 * moved
+        self.found_at, self.found, self.good = t, keypoints, now
 
 
 def _confident(keypoints: np.ndarray, confidence: np.ndarray, min_confidence: float) -> list[np.ndarray]:

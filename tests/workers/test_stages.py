@@ -37,10 +37,11 @@ def test_a_corrupt_video_is_rejected_by_screening_and_extraction(context, store,
     assert not extracted.passed and "unreadable video" in extracted.reason
 
 
-def test_clips_that_arrive_together_are_fitted_in_one_pack_and_each_fails_alone(
+def test_clips_that_arrive_together_are_detected_and_fitted_in_one_pack_and_each_fails_alone(
     context, store, go2, tmp_path, monkeypatch
 ):
-    """An unreadable clip in a pack is rejected, and a fault in one clip's fit fails its own try, not its pack's."""
+    """An unreadable clip in a pack is rejected, and a fault in one clip's detection or fit fails its own try, not
+    its pack's."""
     from pipeline.generation.backend import film
     from pipeline.generation.video_io import VideoMeta
     from pipeline.motion import Motion
@@ -86,6 +87,22 @@ def test_clips_that_arrive_together_are_fitted_in_one_pack_and_each_fails_alone(
     extract = stages.Extract()
     results = _concurrently(extract, tries(2, (1, 2)))
     assert isinstance(results[2], FloatingPointError) and results[1].passed and results[1].metrics["packed"] == 1
+    monkeypatch.setattr(KinematicFitter, "fit_many", fit_many)
+
+    # The same for a fault in one clip's detection: the pack's clips are detected together, then each alone.
+    from pipeline.extraction.keypoints import KeypointDetector
+
+    track_many = KeypointDetector.track_many
+
+    def faulty_detection(self, clips, firsts, **kwargs):
+        if any(len(c) == 18 for c in clips):
+            raise MemoryError("injected")
+        return track_many(self, clips, firsts, **kwargs)
+
+    monkeypatch.setattr(KeypointDetector, "track_many", faulty_detection)
+    extract = stages.Extract()
+    results = _concurrently(extract, tries(2, (1, 2)))
+    assert isinstance(results[2], MemoryError) and results[1].passed and results[1].metrics["packed"] == 1
 
 
 def test_the_geometric_gate_reads_the_fit_and_the_batch_limits(context, store, go2):

@@ -228,6 +228,40 @@ def test_crops_keep_up_with_a_robot_that_runs(go2, batch):
     assert np.median(np.linalg.norm(found - truth, axis=-1)) < 3.0
 
 
+@pytest.mark.parametrize("batch", [1, 8])
+def test_clips_tracked_together_are_tracked_as_each_alone_in_one_clip_s_sequential_forwards(go2, batch):
+    """A pack's clips share forwards: the frames each follows one at a time go through the model together (a crop
+    of each clip), and the batched passes take crops of any clips. Each clip's landmarks are its own alone."""
+    from pipeline.extraction.weights import DEFAULT_CHECKPOINT
+    from pipeline.generation.render import SceneRenderer
+    from pipeline.robot.kinematics import ForwardKinematics
+
+    detector = KeypointDetector(DEFAULT_CHECKPOINT)
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    clips, firsts = [], []
+    with SceneRenderer(go2) as renderer:
+        for frames, step in ((14, 0.03), (9, -0.05), (0, 0.0)):  # two robots crossing the view, and an empty clip
+            states = np.tile(go2.default_state(), (frames, 1))
+            states[:, 1] += step * (np.arange(frames) - frames / 2)
+            firsts.append(go2.canonical_camera.project_np(fk.landmarks(torch.tensor(go2.default_state())).numpy()))
+            clips.append(np.stack([renderer.render(s) for s in states]) if frames else np.zeros((0, 480, 832, 3)))
+    forwards = []
+    detect_crops = detector.detect_crops
+    detector.detect_crops = lambda crops: forwards.append(len(crops)) or detect_crops(crops)
+    alone = [detector.track(frames, first, batch=batch) for frames, first in zip(clips, firsts, strict=True)]
+    forwards.clear()
+    together = detector.track_many(clips, firsts, batch=batch)
+    for (k, c), (k_alone, c_alone) in zip(together, alone, strict=True):
+        # The same to rounding: a forward of several crops sums in another order than a forward of one (0.2 px
+        # seen on this CPU, each frame's crop placed by the landmarks before it).
+        assert k.shape == k_alone.shape and c.shape == c_alone.shape
+        np.testing.assert_allclose(k, k_alone, atol=0.5)
+        np.testing.assert_allclose(c, c_alone, atol=0.02)
+    # One crop a frame: the longer clip's 14 forwards. Batches of 8: its 8 located frames (0, 2, … 12, 13), then
+    # the 23 frames of both clips in two passes of three forwards.
+    assert len(forwards) == (14 if batch == 1 else 8 + 2 * 3), forwards
+
+
 class _Payload:
     def __init__(self, marker):
         self.marker = marker
