@@ -178,7 +178,9 @@ def main() -> None:
         "--detect-batch", type=int, default=ExtractionSettings.detect_batch, help="frames through the model at once"
     )
     parser.add_argument("--bfloat16", action="store_true", help="the keypoint model in bfloat16")
-    parser.add_argument("--pack", type=int, default=1, help="clips detected together and fitted in one problem (the GPU's way)")
+    parser.add_argument(
+        "--pack", type=int, default=1, help="clips detected together and fitted in one problem (the GPU's way)"
+    )
     parser.add_argument("--keep", type=Path, help="film the clips into this folder (with clips.json) and keep them")
     parser.add_argument("--clips-from", type=Path, help="extract the clips a --keep run filmed instead of filming")
     args = parser.parse_args()
