@@ -243,8 +243,8 @@ def save_checkpoint(
 # --- inference -----------------------------------------------------------------------------------
 class KeypointDetector:
     """The keypoint model at inference. ``bfloat16`` runs its convolutions in bfloat16 (heatmaps decoded in
-    float32): off by default on every device, since it lost the robot in a clip that float32 follows
-    (bench/README.md, "The keypoint model in bfloat16")."""
+    float32): off by default on every device, since it is no faster on an H100, where launches and crops bound this
+    small model (bench/README.md, "A pack detected together, and the H100 figures")."""
 
     def __init__(self, checkpoint: str | Path, device: str = "cpu", bfloat16: bool = False):
         state = torch.load(checkpoint, map_location=device, weights_only=True)
