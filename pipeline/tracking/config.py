@@ -8,6 +8,7 @@ two terms the paper adds, anchor upward velocity and pitch rate, use our own.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -226,16 +227,62 @@ class TrackingSettings:
     train: TrainConfig = field(default_factory=TrainConfig)
     pack: int = 4  # tries of one batch trained together in one simulator
     pack_wait_s: float = 2.0  # how long a try waits for others to fill its pack
-    # "universal": the built-in universal tracker judged as it is, fine-tuned from where it falls short;
-    # "scratch": one policy per motion from the reference-following start.
-    tracker: Literal["universal", "scratch"] = "scratch"
+    # Where each policy starts. "universal": the built-in universal tracker, judged as it is and fine-tuned from
+    # where it falls short; "scratch": one policy per motion from the reference-following start; "auto": universal
+    # on a GPU, where it accepted 19 of 20 unseen programs in the minutes in which scratch accepted none, and scratch
+    # on the CPU, where the two decided the README's run alike and universal took 1.5× as long (bench/README.md,
+    # "Fine-tune against scratch on the H100"). "auto" also takes scratch where the batch's networks are not the
+    # universal tracker's.
+    tracker: Literal["auto", "universal", "scratch"] = "auto"
 
     def __post_init__(self) -> None:
         check_device(self.device)
         if self.pack < 1 or self.pack_wait_s < 0:
             raise ValueError("pack must be ≥ 1 and pack_wait_s ≥ 0")
-        if self.tracker == "universal" and not UNIVERSAL_WEIGHTS.exists():
-            raise ValueError(
-                f"the universal tracker's weights are not in this checkout ({UNIVERSAL_WEIGHTS.name}): train them "
-                "with `unimo tracker train`, or use the tracker 'scratch'"
-            )
+        if self.tracker == "universal":
+            if not UNIVERSAL_WEIGHTS.exists():
+                raise ValueError(
+                    f"the universal tracker's weights are not in this checkout ({UNIVERSAL_WEIGHTS.name}): train "
+                    "them with `unimo tracker train`, or use the tracker 'scratch'"
+                )
+            if (mismatch := self._universal_mismatch()) is not None:
+                raise ValueError(f"{mismatch}; use the tracker 'scratch' to train other networks")
+
+    def tracker_on(self, device: str) -> Literal["universal", "scratch"]:
+        """The tracker a try on ``device`` starts from."""
+        if self.tracker != "auto":
+            return self.tracker
+        fits = device.startswith("cuda") and UNIVERSAL_WEIGHTS.exists() and self._universal_mismatch() is None
+        return "universal" if fits else "scratch"
+
+    def _universal_mismatch(self) -> str | None:
+        return network_mismatch(*_built_in_networks(UNIVERSAL_WEIGHTS), self.train.ppo, self.env.future_frames)
+
+
+def network_mismatch(
+    hidden_dims: tuple[int, ...],
+    experts: int,
+    future_frames: tuple[int, ...],
+    ppo: PPOConfig,
+    env_future: tuple[int, ...],
+) -> str | None:
+    """Why networks (``ppo``) and an env's window of the future cannot start from universal weights of these, or
+    None where they can."""
+    if tuple(env_future) != tuple(future_frames):
+        return f"the universal tracker reads the reference {future_frames} steps ahead, not {tuple(env_future)}"
+    if (tuple(ppo.hidden_dims), ppo.experts) != (tuple(hidden_dims), experts):
+        return (
+            f"the universal tracker's networks are {tuple(hidden_dims)} with {experts} expert(s) in the actor, not "
+            f"{tuple(ppo.hidden_dims)} with {ppo.experts}"
+        )
+    return None
+
+
+@functools.cache
+def _built_in_networks(path: Path) -> tuple[tuple[int, ...], int, tuple[int, ...]]:
+    """The hidden layers, experts and future frames of universal weights at ``path``, read once a process."""
+    import torch  # only where a batch may start from the universal tracker
+
+    saved = torch.load(path, map_location="cpu", weights_only=True)
+    recipe = saved["recipe"]
+    return tuple(saved["hidden_dims"]), recipe["ppo"]["experts"], tuple(recipe["env"]["future_frames"])

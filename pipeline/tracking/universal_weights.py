@@ -11,7 +11,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from pipeline.tracking import config
-from pipeline.tracking.config import PPOConfig, TrackingSettings
+from pipeline.tracking.config import PPOConfig, TrackingSettings, network_mismatch
 from pipeline.tracking.env import TrackingEnv
 
 
@@ -48,12 +48,11 @@ class UniversalWeights:
                 f"{env.observation_sizes()} (EnvConfig.future_frames must be "
                 f"{tuple(self.recipe['env']['future_frames'])})"
             )
-        experts = self.recipe["ppo"]["experts"]
-        if (tuple(ppo.hidden_dims), ppo.experts) != (self.hidden_dims, experts):
-            raise ValueError(
-                f"the universal tracker's networks are {self.hidden_dims} with {experts} expert(s) in the actor, not "
-                f"{tuple(ppo.hidden_dims)} with {ppo.experts}"
-            )
+        future = tuple(self.recipe["env"]["future_frames"])
+        if (
+            mismatch := network_mismatch(self.hidden_dims, self.recipe["ppo"]["experts"], future, ppo, future)
+        ) is not None:
+            raise ValueError(mismatch)
 
     def load_into(self, runner: OnPolicyRunner) -> None:
         for module, state in ((runner.alg.actor, self.actor), (runner.alg.critic, self.critic)):
@@ -61,6 +60,6 @@ class UniversalWeights:
             module.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
 
 
-def starting_weights(settings: TrackingSettings) -> UniversalWeights | None:
-    """Where a batch's policies start: the built-in universal tracker, or (None) from scratch."""
-    return UniversalWeights.load(config.UNIVERSAL_WEIGHTS) if settings.tracker == "universal" else None
+def starting_weights(settings: TrackingSettings, device: str) -> UniversalWeights | None:
+    """Where a batch's policies on ``device`` start: the built-in universal tracker, or (None) from scratch."""
+    return UniversalWeights.load(config.UNIVERSAL_WEIGHTS) if settings.tracker_on(device) == "universal" else None
