@@ -4,7 +4,7 @@
 #   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS [TRACKER [SET [ENVS [EVAL]]]]]]]
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
-#                             | keypoints [COUNT [STEPS [STATE [CLIPS]]]]
+#                             | keypoints [COUNT [STEPS [STATE [CLIPS [DATA]]]]]
 #                             | universal [MINUTES [PROGRAMS [WORLDS [ITERATIONS [STATE [SETTINGS]]]]]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
@@ -49,23 +49,32 @@ case "$1" in
     # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000) rendered on every core, the
     # full-width model trained STEPS (default 12,000) at batch 64, resumable: STATE (default
     # .gpu_state/keypoints_latest.pt, carried) comes in as latest.pt, and checkpoints go back under
-    # $OUT/keypoint_model. The data are made again on each call (the same for the same seed). Then the new model
-    # extracts the clips at CLIPS (default .gpu_clips, from `bench/extraction.py --keep`); where no clips are carried,
-    # the model comes back untried (its accuracy rows can be made on any machine).
+    # $OUT/keypoint_model. The data are made on each call (the same for the same seed), unless DATA (default
+    # /tmp/keypoint_data) already holds the recipe's: a machine with no EGL library cannot render them (the lent
+    # H100's, 2026-12-22), so they are made on the CPU (`unimo keypoints make-data --count COUNT --seed 21 --crop 256`)
+    # and carried there in parts. Then the new model extracts the clips at CLIPS (default .gpu_clips, from
+    # `bench/extraction.py --keep`); where no clips are carried, the model comes back untried (its accuracy rows can
+    # be made on any machine).
     count=${2:-16000}; steps=${3:-12000}; state=${4:-.gpu_state/keypoints_latest.pt}; clips=${5:-.gpu_clips}
+    data=${6:-/tmp/keypoint_data}
     mkdir -p "$out/keypoint_model"; [ -f "$state" ] && cp "$state" "$out/keypoint_model/latest.pt"
-    python3 - "$count" "$steps" "$out" <<'PY' 2>&1 | grep --line-buffered -v "^WARNING" | tee "$out/keypoints.log"
-import os, sys, time
+    python3 - "$count" "$steps" "$out" "$data" <<'PY' 2>&1 | grep --line-buffered -v "^WARNING" | tee "$out/keypoints.log"
+import json, os, sys, time
+from dataclasses import asdict
 from pathlib import Path
 import pipeline  # noqa: F401  (chooses the offscreen GL before mujoco loads)
 from pipeline.extraction.keypoints import KeypointDataset, TrainSettings, train
 from pipeline.extraction.synthetic import SynthSettings, make_dataset
 from pipeline.robot.model import load_robot
-count, steps, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+count, steps, out, data = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])
 t = time.time()
-data = make_dataset(load_robot("go2"), Path("/tmp/keypoint_data"), SynthSettings(count=count, seed=21),
-                    progress=lambda done, total: print(f"rendered {done}/{total} {time.time() - t:.0f} s", flush=True),
-                    workers=os.cpu_count())
+recipe = SynthSettings(count=count, seed=21)
+made = data / "info.json"
+if made.exists() and json.loads(made.read_text())["settings"] == json.loads(json.dumps(asdict(recipe))):
+    print(f"data: the recipe's, made elsewhere ({data})", flush=True)
+else:
+    data = make_dataset(load_robot("go2"), data, recipe, workers=os.cpu_count(),
+                        progress=lambda done, total: print(f"rendered {done}/{total} {time.time() - t:.0f} s", flush=True))
 print(f"data s {time.time() - t:.0f}", flush=True)
 t = time.time()
 dataset = KeypointDataset(data)
