@@ -73,15 +73,7 @@ class Track:
         first = batch[0].ctx
         motions = [j.motion for j in batch]
         trainer = TrackingTrainer(
-            robot,
-            motions,
-            s.env,
-            s.train,
-            device,
-            log_dir,
-            first.seed,
-            first.gates.tracking,
-            starting_weights(s, device),
+            robot, motions, s.env, s.train, device, log_dir, first.seed, first.gates.tracking, starting_weights(s)
         )
         results = trainer.train()
         return [self._publish(job, result, len(batch), device) for job, result in zip(batch, results, strict=True)]

@@ -70,9 +70,9 @@ def track(
         else:
             rows.append({"name": m.name, "accepted": False, "stop": "infeasible", "reason": check.reason})
     if feasible:
-        on = resolve_device(device or s.device)
         trainer = TrackingTrainer(
-            robot, feasible, env, train, on, out, seed, batch.gates.tracking, starting_weights(s, on)
+            robot, feasible, env, train, resolve_device(device or s.device), out, seed, batch.gates.tracking,
+            starting_weights(s),
         )  # fmt: skip
         with progress_bar() as progress:
             task = progress.add_task("tracking", total=train.max_iterations, note="")

@@ -229,10 +229,9 @@ class TrackingSettings:
     pack_wait_s: float = 2.0  # how long a try waits for others to fill its pack
     # Where each policy starts. "universal": the built-in universal tracker, judged as it is and fine-tuned from
     # where it falls short; "scratch": one policy per motion from the reference-following start; "auto": universal
-    # on a GPU, where it accepted 19 of 20 unseen programs in the minutes in which scratch accepted none, and scratch
-    # on the CPU, where the two decided the README's run alike and universal took 1.5× as long (bench/README.md,
-    # "Fine-tune against scratch on the H100"). "auto" also takes scratch where the batch's networks are not the
-    # universal tracker's.
+    # wherever the batch's networks and window of the future are the universal tracker's, else scratch. On an H100
+    # the universal start accepted 19 of 20 unseen programs in the minutes in which scratch accepted none; on the
+    # 2-core VM it judges the README's first run in 3.5 minutes (bench/README.md, "Fine-tune against scratch").
     tracker: Literal["auto", "universal", "scratch"] = "auto"
 
     def __post_init__(self) -> None:
@@ -248,12 +247,12 @@ class TrackingSettings:
             if (mismatch := self._universal_mismatch()) is not None:
                 raise ValueError(f"{mismatch}; use the tracker 'scratch' to train other networks")
 
-    def tracker_on(self, device: str) -> Literal["universal", "scratch"]:
-        """The tracker a try on ``device`` starts from."""
+    @property
+    def starts_from(self) -> Literal["universal", "scratch"]:
+        """The tracker this batch's policies start from."""
         if self.tracker != "auto":
             return self.tracker
-        fits = device.startswith("cuda") and UNIVERSAL_WEIGHTS.exists() and self._universal_mismatch() is None
-        return "universal" if fits else "scratch"
+        return "universal" if UNIVERSAL_WEIGHTS.exists() and self._universal_mismatch() is None else "scratch"
 
     def _universal_mismatch(self) -> str | None:
         return network_mismatch(*_built_in_networks(UNIVERSAL_WEIGHTS), self.train.ppo, self.env.future_frames)

@@ -60,6 +60,6 @@ class UniversalWeights:
             module.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
 
 
-def starting_weights(settings: TrackingSettings, device: str) -> UniversalWeights | None:
-    """Where a batch's policies on ``device`` start: the built-in universal tracker, or (None) from scratch."""
-    return UniversalWeights.load(config.UNIVERSAL_WEIGHTS) if settings.tracker_on(device) == "universal" else None
+def starting_weights(settings: TrackingSettings) -> UniversalWeights | None:
+    """Where a batch's policies start: the built-in universal tracker, or (None) from scratch."""
+    return UniversalWeights.load(config.UNIVERSAL_WEIGHTS) if settings.starts_from == "universal" else None

@@ -190,18 +190,14 @@ def test_a_batch_cannot_ask_for_universal_weights_this_checkout_lacks(monkeypatc
     monkeypatch.setattr(config, "UNIVERSAL_WEIGHTS", tmp_path / "universal.pt")
     with pytest.raises(ValueError, match="weights are not in this checkout"):
         TrackingSettings(tracker="universal")
-    assert TrackingSettings().tracker_on("cuda") == "scratch"  # the default starts from scratch without them
+    assert TrackingSettings().starts_from == "scratch"  # the default starts from scratch without them
 
 
-def test_the_default_starts_from_the_universal_tracker_on_a_gpu_and_from_scratch_on_the_cpu():
-    """Measured on the H100: universal accepted 19 of 20 unseen programs in the minutes in which scratch accepted
-    none; on the CPU both decided the README's run alike, universal 1.5× slower (bench/README.md)."""
-    default = TrackingSettings()
-    assert default.tracker == "auto"
-    assert default.tracker_on("cuda") == "universal" and default.tracker_on("cuda:1") == "universal"
-    assert default.tracker_on("cpu") == "scratch"
-    assert TrackingSettings(tracker="universal").tracker_on("cpu") == "universal"
-    assert TrackingSettings(tracker="scratch").tracker_on("cuda") == "scratch"
+def test_by_default_policies_start_from_the_universal_tracker():
+    """Measured: on an H100 it accepted 19 of 20 unseen programs in the minutes in which scratch accepted none; on
+    the 2-core VM it judges the README's first run within its 5 minutes (bench/README.md)."""
+    assert TrackingSettings().tracker == "auto" and TrackingSettings().starts_from == "universal"
+    assert TrackingSettings(tracker="scratch").starts_from == "scratch"
 
 
 def test_networks_the_universal_tracker_cannot_start_are_refused_when_asked_for_and_trained_from_scratch_by_default():
@@ -210,4 +206,4 @@ def test_networks_the_universal_tracker_cannot_start_are_refused_when_asked_for_
         TrackingSettings(tracker="universal", train=wider)
     with pytest.raises(ValueError, match=r"reads the reference \(5, 10, 25\) steps ahead, not \(5,\)"):
         TrackingSettings(tracker="universal", env=EnvConfig(future_frames=(5,)))
-    assert TrackingSettings(train=wider).tracker_on("cuda") == "scratch"
+    assert TrackingSettings(train=wider).starts_from == "scratch"
