@@ -255,26 +255,22 @@ class TrackingSettings:
         return "universal" if UNIVERSAL_WEIGHTS.exists() and self._universal_mismatch() is None else "scratch"
 
     def _universal_mismatch(self) -> str | None:
-        return network_mismatch(*_built_in_networks(UNIVERSAL_WEIGHTS), self.train.ppo, self.env.future_frames)
+        hidden_dims, experts, future_frames = _built_in_networks(UNIVERSAL_WEIGHTS)
+        if tuple(self.env.future_frames) != future_frames:
+            return (
+                f"the universal tracker reads the reference {future_frames} steps ahead, not {self.env.future_frames}"
+            )
+        return network_mismatch(hidden_dims, experts, self.train.ppo)
 
 
-def network_mismatch(
-    hidden_dims: tuple[int, ...],
-    experts: int,
-    future_frames: tuple[int, ...],
-    ppo: PPOConfig,
-    env_future: tuple[int, ...],
-) -> str | None:
-    """Why networks (``ppo``) and an env's window of the future cannot start from universal weights of these, or
-    None where they can."""
-    if tuple(env_future) != tuple(future_frames):
-        return f"the universal tracker reads the reference {future_frames} steps ahead, not {tuple(env_future)}"
-    if (tuple(ppo.hidden_dims), ppo.experts) != (tuple(hidden_dims), experts):
-        return (
-            f"the universal tracker's networks are {tuple(hidden_dims)} with {experts} expert(s) in the actor, not "
-            f"{tuple(ppo.hidden_dims)} with {ppo.experts}"
-        )
-    return None
+def network_mismatch(hidden_dims: tuple[int, ...], experts: int, ppo: PPOConfig) -> str | None:
+    """Why networks (``ppo``) cannot start from universal weights of ``hidden_dims`` and ``experts``, or None."""
+    if (tuple(ppo.hidden_dims), ppo.experts) == (tuple(hidden_dims), experts):
+        return None
+    return (
+        f"the universal tracker's networks are {tuple(hidden_dims)} with {experts} expert(s) in the actor, not "
+        f"{tuple(ppo.hidden_dims)} with {ppo.experts}"
+    )
 
 
 @functools.cache

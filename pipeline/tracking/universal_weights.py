@@ -48,10 +48,7 @@ class UniversalWeights:
                 f"{env.observation_sizes()} (EnvConfig.future_frames must be "
                 f"{tuple(self.recipe['env']['future_frames'])})"
             )
-        future = tuple(self.recipe["env"]["future_frames"])
-        if (
-            mismatch := network_mismatch(self.hidden_dims, self.recipe["ppo"]["experts"], future, ppo, future)
-        ) is not None:
+        if (mismatch := network_mismatch(self.hidden_dims, self.recipe["ppo"]["experts"], ppo)) is not None:
             raise ValueError(mismatch)
 
     def load_into(self, runner: OnPolicyRunner) -> None:
