@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -265,29 +266,9 @@ class KeypointDetector:
             heatmaps = self.model(images)
         return decode(heatmaps.float())
 
-    def track(
-        self,
-        frames: np.ndarray,
-        first: np.ndarray,
-        padding: float = 1.3,
-        min_confidence: float = 0.2,
-        batch: int = 1,
-        locate_every: int = 2,
-        locate_padding: float = 1.6,
-        refinements: int = 1,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Landmarks through a clip: (T, K, 2) frame pixels and (T, K) confidences. `first` are the
-        expected landmark pixels of frame 0 (the canonical standing pose projected by the camera).
-
-        With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it, moved on by the
-        robot's image velocity. With more, frames go through the model ``batch`` at a time (one forward for many
-        crops, which a GPU needs): the robot is first followed that way on every ``locate_every``-th frame, in
-        crops ``locate_padding`` wide (a crop at a time, so that a robot speeding up is never cropped by a guess a
-        whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
-        those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
-        around its own landmarks of the pass before."""
-        settings = (padding, min_confidence, batch, locate_every, locate_padding, refinements)
-        return self.track_many([frames], [first], *settings)[0]
+    def track(self, frames: np.ndarray, first: np.ndarray, **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        """One clip's landmarks: ``track_many`` of that clip alone (the same ``options``)."""
+        return self.track_many([frames], [first], **options)[0]
 
     def track_many(
         self,
@@ -300,9 +281,20 @@ class KeypointDetector:
         locate_padding: float = 1.6,
         refinements: int = 1,
     ) -> list[tuple[np.ndarray, np.ndarray]]:
-        """``track`` for several clips at once, each as it would be alone: the frames that clips follow one at a
-        time share forwards (a clip each), so a pack takes one clip's sequential forwards, and the batched passes
-        take ``batch`` crops of any clips a forward. Every clip's frames are in memory together."""
+        """Landmarks through each clip: (T, K, 2) frame pixels and (T, K) confidences. ``firsts`` are each clip's
+        expected landmark pixels of frame 0 (the canonical standing pose projected by its camera).
+
+        With ``batch`` 1, every frame is cropped around the landmarks found in the frame before it, moved on by the
+        robot's image velocity. With more, frames go through the model ``batch`` at a time (one forward for many
+        crops, which a GPU needs): the robot is first followed that way on every ``locate_every``-th frame, in
+        crops ``locate_padding`` wide (a crop at a time, so that a robot speeding up is never cropped by a guess a
+        whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
+        those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
+        around its own landmarks of the pass before.
+
+        Clips go through together, each as it would alone: the frames that clips follow one at a time share
+        forwards (a clip each), so a pack takes one clip's sequential forwards, and the batched passes take
+        ``batch`` crops of any clips a forward. Every clip's frames are in memory together."""
         if len(clips) != len(firsts):
             raise ValueError("one first pose a clip")
         empty = (np.zeros((0, len(self.landmarks), 2)), np.zeros((0, len(self.landmarks))))
