@@ -25,7 +25,7 @@ from pathlib import Path
 
 from sqlalchemy import create_engine, text
 
-from services.lifecycle import TERMINAL
+from services.lifecycle import TERMINAL, MotionState
 
 
 def main() -> None:
@@ -78,13 +78,23 @@ def main() -> None:
     print(f"machine {platform.node()} ({os.cpu_count()} CPUs{', ' + card if card else ''}), commit {commit}, "
           f"{settings} settings, stage resources {os.environ.get('UNIMO_STAGE_RESOURCES', 'default')}")  # fmt: skip
 
-    print(f"{motions} motions ({states}) in {wall:.0f} s wall{cut}: {3600 * ended / wall:.0f} motions/hour")
+    accepted = states.get(MotionState.ACCEPTED.value, 0)
+    print(f"{motions} motions ({states}) in {wall:.0f} s wall{cut}: {3600 * ended / wall:.0f} motions/hour ended, "
+          f"{3600 * accepted / wall:.0f} accepted")  # fmt: skip
     for stage, seconds in sorted(busy.items(), key=lambda kv: -kv[1]):
         print(f"  {stage:15s} {seconds:7.1f} s  {100 * seconds / total:5.1f} %")
     if args.json:
         args.json.write_text(
             json.dumps(
-                {"wall_s": wall, "states": states, "ended": ended, "stage_seconds": busy, "card": card}, indent=2
+                {
+                    "wall_s": wall,
+                    "states": states,
+                    "ended": ended,
+                    "accepted": accepted,
+                    "stage_seconds": busy,
+                    "card": card,
+                },
+                indent=2,
             )
         )
 
