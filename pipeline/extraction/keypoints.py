@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from pipeline.extraction.synthetic import crop_box, crop_image
 
@@ -222,7 +223,8 @@ def save_checkpoint(
 ) -> None:
     """A resumable checkpoint (with the optimiser), or with ``trained`` (its recipe) a final one in float16: half
     the bytes in the repository, and the detector is as accurate with it."""
-    weights = model.state_dict()
+    # On the CPU, so that weights trained on a GPU load where there is none.
+    weights = {k: v.cpu() for k, v in model.state_dict().items()}
     if trained is not None:
         weights = {k: v.half() if v.is_floating_point() else v for k, v in weights.items()}
     state = {
@@ -256,12 +258,19 @@ class KeypointDetector:
         self.landmarks: list[str] = state["landmarks"]
         self.device = device
         self.bfloat16 = bfloat16
-        self.model = HeatmapNet(self.config).to(device).eval()
-        self.model.load_state_dict(state["model"])
+        model = HeatmapNet(self.config).eval()
+        model.load_state_dict(state["model"])
+        # Inference only: each batch norm folded into its convolution, and channels-last convolutions on the CPU,
+        # together 1.6x faster there, landmarks within 0.001 px (bench/README.md, "A full-width keypoint model");
+        # the GPU keeps the layout it was measured with.
+        _fold_batch_norms(model)
+        self._layout = torch.channels_last if torch.device(device).type == "cpu" else torch.contiguous_format
+        self.model = model.to(device, memory_format=self._layout)
 
     @torch.no_grad()
     def detect_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         images = torch.as_tensor(crops, dtype=torch.float32, device=self.device).permute(0, 3, 1, 2) / 255.0
+        images = images.contiguous(memory_format=self._layout)
         with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16, enabled=self.bfloat16):
             heatmaps = self.model(images)
         return decode(heatmaps.float())
@@ -279,7 +288,7 @@ class KeypointDetector:
         batch: int = 1,
         locate_every: int = 2,
         locate_padding: float = 1.6,
-        refinements: int = 1,
+        refinements: int = 0,
     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Landmarks through each clip: (T, K, 2) frame pixels and (T, K) confidences. ``firsts`` are each clip's
         expected landmark pixels of frame 0 (the canonical standing pose projected by its camera).
@@ -290,7 +299,8 @@ class KeypointDetector:
         crops ``locate_padding`` wide (a crop at a time, so that a robot speeding up is never cropped by a guess a
         whole batch old: bench/README.md, "Batched detection that keeps up"); every frame is then cropped where
         those place it (their crops, interpolated), and each of ``refinements`` passes more crops every frame
-        around its own landmarks of the pass before.
+        around its own landmarks of the pass before (none by default: with the full-width model a second pass is
+        no more accurate and costs 1.6x the time, bench/README.md, "A full-width keypoint model").
 
         Clips go through together, each as it would alone: the frames that clips follow one at a time share
         forwards (a clip each), so a pack takes one clip's sequential forwards, and the batched passes take
@@ -379,6 +389,17 @@ class KeypointDetector:
                 found[n][0][i], found[n][1][i] = k[j], c[j]
                 followers[n].saw(times[n][i], k[j], c[j], min_confidence)
         return found
+
+
+@torch.no_grad()
+def _fold_batch_norms(model: nn.Module) -> None:
+    """Each (transposed) convolution followed by a batch norm becomes one convolution, in place (eval mode)."""
+    for layers in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        for i in range(len(layers) - 1):
+            conv, norm = layers[i], layers[i + 1]
+            if isinstance(conv, (nn.Conv2d, nn.ConvTranspose2d)) and isinstance(norm, nn.BatchNorm2d):
+                layers[i] = fuse_conv_bn_eval(conv, norm, transpose=isinstance(conv, nn.ConvTranspose2d))
+                layers[i + 1] = nn.Identity()
 
 
 class _Follower:

@@ -126,6 +126,25 @@ def test_training_lowers_the_loss_and_checkpoints_round_trip(dataset_dir, tmp_pa
     assert "optimizer" not in final
 
 
+def test_the_detector_finds_what_the_model_it_loads_finds(tmp_path):
+    """Inference folds each batch norm into its convolution (and lays the CPU's tensors out channels-last): the
+    landmarks are the checkpoint's model's own."""
+    from pipeline.extraction.keypoints import save_checkpoint
+
+    torch.manual_seed(0)
+    model = HeatmapNet(ModelConfig(landmarks=20, crop=128, **TINY))
+    for norm in (m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)):  # statistics a run would learn
+        norm.running_mean.uniform_(-0.5, 0.5), norm.running_var.uniform_(0.5, 2.0)
+        norm.weight.data.uniform_(0.5, 1.5), norm.bias.data.uniform_(-0.2, 0.2)
+    save_checkpoint(tmp_path / "m.pt", model, [f"l{i}" for i in range(20)])
+    crops = np.random.default_rng(0).integers(0, 256, (4, 128, 128, 3), dtype=np.uint8)
+    with torch.no_grad():
+        expected = decode(model.eval()(torch.as_tensor(crops).permute(0, 3, 1, 2).float() / 255.0))
+    pixels, confidence = KeypointDetector(tmp_path / "m.pt").detect_crops(crops)
+    np.testing.assert_allclose(pixels, expected[0], atol=1e-3)
+    np.testing.assert_allclose(confidence, expected[1], atol=1e-5)
+
+
 def test_tracking_a_clip_returns_landmarks_for_every_frame(go2, dataset_dir, tmp_path):
     model = HeatmapNet(ModelConfig(landmarks=20, crop=128, **TINY))
     from pipeline.extraction.keypoints import save_checkpoint
@@ -200,8 +219,8 @@ def test_batched_crops_follow_a_robot_that_crosses_a_batch_s_width_of_frame(go2)
         found, confidence = detector.track(frames, truth[0], batch=batch)
         assert (confidence > 0.5).mean() > 0.95
         errors[batch] = np.median(np.linalg.norm(found - truth, axis=-1))
-        # Batches of 12: the robot followed on frames 0, 2, … 22 and 23, then two passes of two batches.
-        assert len(forwards) == (len(frames) if batch == 1 else 13 + 2 * 2), forwards
+        # Batches of 12: the robot followed on frames 0, 2, … 22 and 23, then every frame in two batches.
+        assert len(forwards) == (len(frames) if batch == 1 else 13 + 2), forwards
     assert errors[12] < 3.0 and errors[12] < 1.5 * errors[1], errors
 
 
@@ -258,8 +277,8 @@ def test_clips_tracked_together_are_tracked_as_each_alone_in_one_clip_s_sequenti
         np.testing.assert_allclose(k, k_alone, atol=0.5)
         np.testing.assert_allclose(c, c_alone, atol=0.02)
     # One crop a frame: the longer clip's 14 forwards. Batches of 8: its 8 located frames (0, 2, … 12, 13), then
-    # the 23 frames of both clips in two passes of three forwards.
-    assert len(forwards) == (14 if batch == 1 else 8 + 2 * 3), forwards
+    # the 23 frames of both clips in three forwards.
+    assert len(forwards) == (14 if batch == 1 else 8 + 3), forwards
 
 
 class _Payload:
