@@ -2,6 +2,7 @@
 time goes: motions per hour (wall clock) and each stage's share of the summed stage-run time.
 
     .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--settings F.json] [--deadline S] [--json out.json]
+                                         [--keep-db unimo.db]
 
 With --deadline the run is interrupted (as Ctrl-C would) after S seconds and the figures cover the motions
 that had ended by then, so a machine lent for a fixed time still yields a figure.
@@ -15,6 +16,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import signal
 import subprocess
 import sys
@@ -35,6 +37,7 @@ def main() -> None:
     parser.add_argument("--settings", type=Path, help="batch settings (stage settings such as tracking envs)")
     parser.add_argument("--deadline", type=float, help="interrupt the run after this many seconds")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--keep-db", type=Path, help="copy the run's database (every stage run) here")
     args = parser.parse_args()
     repo = Path(__file__).resolve().parents[1]
     commit = subprocess.run(
@@ -65,6 +68,8 @@ def main() -> None:
             runs = conn.execute(text("SELECT stage, started_at, finished_at FROM stage_runs")).all()
             states = dict(conn.execute(text("SELECT state, count(*) FROM motions GROUP BY state")).all())
         engine.dispose()
+        if args.keep_db:
+            shutil.copyfile(f"{home}/unimo.db", args.keep_db)
     ended = sum(n for state, n in states.items() if state in TERMINAL)
     busy: dict[str, float] = defaultdict(float)
     for stage, started, finished in runs:

@@ -4,15 +4,17 @@
 #   bash bench/gpu_figures.sh tracking [MINUTES, 0: no training] | gate [MINUTES [STATE [ITERATIONS [TRACKER [SET [ENVS [EVAL]]]]]]]
 #                             | packing [ITERATIONS]
 #                             | scaling [ITERATIONS] | e2e [PROMPTS [DEADLINE_S]]
-#                             | keypoints [COUNT [STEPS [STATE [CLIPS [DATA]]]]]
+#                             | keypoints [COUNT [STEPS [STATE [CLIPS [DATA [CROP]]]]]]
 #                             | universal [MINUTES [PROGRAMS [WORLDS [ITERATIONS [STATE [SETTINGS]]]]]]
 set -uo pipefail
 out=${OUT:-out}; mkdir -p "$out"
 # GL where the machine has no loader and the gl part was unpacked (`pack_device_site.sh gl`): EGL through the
-# card's driver where it has one, else software rendering.
+# card's driver where a tiny render through it works, else software rendering.
 if [ -d /tmp/gl ]; then
   export LD_LIBRARY_PATH=/tmp/gl${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
-  if ldconfig -p | grep -q libEGL_nvidia; then export MUJOCO_GL=egl; else export MUJOCO_GL=osmesa; fi
+  probe='import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).render()'
+  if MUJOCO_GL=egl python3 -c "$probe" 2>/dev/null; then export MUJOCO_GL=egl; else export MUJOCO_GL=osmesa; fi
+  echo "GL: $MUJOCO_GL (from /tmp/gl)"
 fi
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$out/card.txt"
 case "$1" in
@@ -62,9 +64,10 @@ case "$1" in
     # `bench/extraction.py --keep`); where no clips are carried, the model comes back untried (its accuracy rows can
     # be made on any machine).
     count=${2:-16000}; steps=${3:-12000}; state=${4:-.gpu_state/keypoints_latest.pt}; clips=${5:-.gpu_clips}
-    data=${6:-/tmp/keypoint_data}
+    data=${6:-/tmp/keypoint_data}; crop=${7:-256}
     mkdir -p "$out/keypoint_model"; [ -f "$state" ] && cp "$state" "$out/keypoint_model/latest.pt"
-    python3 - "$count" "$steps" "$out" "$data" <<'PY' 2>&1 | grep --line-buffered -v "^WARNING" | tee "$out/keypoints.log"
+    # From a file, not stdin: the renderers are spawned processes, which re-import the main module.
+    recipe=$(mktemp --suffix .py); cat > "$recipe" <<'PY'
 import json, os, sys, time
 from dataclasses import asdict
 from pathlib import Path
@@ -72,24 +75,26 @@ import pipeline  # noqa: F401  (chooses the offscreen GL before mujoco loads)
 from pipeline.extraction.keypoints import KeypointDataset, TrainSettings, train
 from pipeline.extraction.synthetic import SynthSettings, make_dataset
 from pipeline.robot.model import load_robot
-count, steps, out, data = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])
-t = time.time()
-recipe = SynthSettings(count=count, seed=21)
-made = data / "info.json"
-if made.exists() and json.loads(made.read_text())["settings"] == json.loads(json.dumps(asdict(recipe))):
-    print(f"data: the recipe's, made elsewhere ({data})", flush=True)
-else:
-    data = make_dataset(load_robot("go2"), data, recipe, workers=os.cpu_count(),
-                        progress=lambda done, total: print(f"rendered {done}/{total} {time.time() - t:.0f} s", flush=True))
-print(f"data s {time.time() - t:.0f}", flush=True)
-t = time.time()
-dataset = KeypointDataset(data)
-print(f"load s {time.time() - t:.0f}", flush=True)
-t = time.time()
-report = lambda step, total, loss: step % 500 == 0 and print(f"step {step} loss {loss:.3f} {time.time() - t:.0f} s", flush=True)
-final = train(dataset, out / "keypoint_model", TrainSettings(steps=steps, batch=64, device="cuda"), progress=report)
-print(f"train s {time.time() - t:.0f} -> {final}", flush=True)
+if __name__ == "__main__":  # not in the spawned renderers, which import this file again
+    count, steps, out, data, crop = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]), int(sys.argv[5])
+    t = time.time()
+    recipe = SynthSettings(count=count, seed=21, crop=crop)
+    made = data / "info.json"
+    if made.exists() and json.loads(made.read_text())["settings"] == json.loads(json.dumps(asdict(recipe))):
+        print(f"data: the recipe's, made elsewhere ({data})", flush=True)
+    else:
+        data = make_dataset(load_robot("go2"), data, recipe, workers=os.cpu_count(),
+                            progress=lambda done, total: print(f"rendered {done}/{total} {time.time() - t:.0f} s", flush=True))
+    print(f"data s {time.time() - t:.0f}", flush=True)
+    t = time.time()
+    dataset = KeypointDataset(data)
+    print(f"load s {time.time() - t:.0f}", flush=True)
+    t = time.time()
+    report = lambda step, total, loss: step % 500 == 0 and print(f"step {step} loss {loss:.3f} {time.time() - t:.0f} s", flush=True)
+    final = train(dataset, out / "keypoint_model", TrainSettings(steps=steps, batch=64, device="cuda"), progress=report)
+    print(f"train s {time.time() - t:.0f} -> {final}", flush=True)
 PY
+    python3 "$recipe" "$count" "$steps" "$out" "$data" "$crop" 2>&1 | grep --line-buffered -v "^WARNING" | tee "$out/keypoints.log"
     # The GPU's way (batches of 16 crops, every clip in one fit), one crop a frame and one clip a fit, and the
     # first again with the model in bfloat16; the shipped model stands in where training did not finish. Each
     # within what is left of a call (UNTIL, seconds since the start).
@@ -123,9 +128,12 @@ PY
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL, through the
     # gl part's loader where the machine has none).
+    # More tries in flight than the dispatcher's default 16: the two tracking actors' 16 tries, waiting in their packs,
+    # held every slot of the 2026-12-22 run, and the cheap gates behind them waited (bench/README.md, "End to end").
     export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'
+    export UNIMO_MAX_IN_FLIGHT=${UNIMO_MAX_IN_FLIGHT:-48}
     python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json ${3:+--deadline "$3"} \
-      --json "$out/e2e.json" 2>&1 | tee "$out/e2e.log" ;;
+      --json "$out/e2e.json" --keep-db "$out/e2e.db" 2>&1 | tee "$out/e2e.log" ;;
   scaling)
     # Several GPUs of one host (#10): one tracking actor per GPU, 1 → all GPUs; NVLink multicast stays off.
     export NCCL_NVLS_ENABLE=0
