@@ -54,7 +54,7 @@ case "$1" in
       --json "$out/gate.json" 2>&1 \
       | grep --line-buffered -v "Module \|Kernel cache" | tee "$out/gate.log" ;;
   keypoints)
-    # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000) rendered on every core, the
+    # The GPU keypoint recipe (README, "Extraction"): COUNT samples (default 16,000, CROP pixels a side, default 256) rendered on every core, the
     # full-width model trained STEPS (default 12,000) at batch 64, resumable: STATE (default
     # .gpu_state/keypoints_latest.pt, carried) comes in as latest.pt, and checkpoints go back under
     # $OUT/keypoint_model. The data are made on each call (the same for the same seed), unless DATA (default
