@@ -10,7 +10,7 @@ MPJPE < 5°, root position < 3 cm):
 
     .venv/bin/python bench/extraction.py --model runs/keypoint_model/keypoints.pt [--clips 4] [--gait-clips 6]
         [--mocap-clips N] [--device cuda]
-        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell] [--detect-batch N] [--pack N] [--bfloat16]
+        [--look mesh|primitive] [--variant clean|h264|blur|floor|shell|half] [--detect-batch N] [--pack N] [--bfloat16]
         [--keep DIR | --clips-from DIR]
 
 ``--keep`` films the clips into a folder that ``--clips-from`` extracts later, on another machine (a GPU host
@@ -22,7 +22,8 @@ frames in view where a left/right leg pair came out exchanged. ``detect_px`` is 
 landmarks against the truth's (every landmark, over the frames in view): ``mean_px`` is the fit's residual, which a
 fit can keep small by posing the robot to wrong landmarks. The variants are the robustness rows: the same clips
 after H.264 at 150 kbit/s, with motion blur, on a floor unlike any the keypoint data has (warm brown, no
-reflection), or with the shell's colour shifted towards yellow.
+reflection), with the shell's colour shifted towards yellow, or at half size (416 × 240: the quick preset's video,
+and a video model's lower resolutions).
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def errors(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     }
 
 
-VARIANTS = ("clean", "h264", "blur", "floor", "shell")
+VARIANTS = ("clean", "h264", "blur", "floor", "shell", "half")
 
 
 @contextlib.contextmanager
@@ -146,18 +147,19 @@ def film_clips(robot, args, folder: Path) -> list[dict]:
     """The `sim`, gait and mocap clips filmed into ``folder`` (one folder each), listed in clips.json."""
     clips = []
     generator = SimGenerator(robot)
+    camera = robot.canonical_camera.scaled(0.5 if args.variant == "half" else 1.0)
     for i, proposal in enumerate(GrammarProposer().propose(args.clips, seed=1000)):
-        made = generator.generate(proposal, None, robot.canonical_camera, 1000 + i, folder / f"gen{i}")
+        made = generator.generate(proposal, None, camera, 1000 + i, folder / f"gen{i}")
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"sim: {proposal.text[:48]}", "dir": f"gen{i}", "skip": 0})
     for i in range(args.gait_clips):
         motion, lead = with_lead_in(running_gait(robot, i), robot.default_state())
-        made = film(robot, motion, robot.canonical_camera, folder / f"gait{i}")
+        made = film(robot, motion, camera, folder / f"gait{i}")
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"gait: {motion.name}", "dir": f"gait{i}", "skip": lead})
     for path in [p for p in sorted(MOCAP.glob("*.txt")) if p.name != "LICENSE.txt"][: args.mocap_clips]:
         motion, lead = with_lead_in(resample(read_ai4animation(path), 24.0), robot.default_state())
-        made = film(robot, motion, robot.canonical_camera, folder / path.stem)
+        made = film(robot, motion, camera, folder / path.stem)
         degrade_video(made.video, args.variant, made.meta.fps)
         clips.append({"name": f"mocap: {path.stem}", "dir": path.stem, "skip": lead})
     (folder / "clips.json").write_text(json.dumps(clips, indent=1))
@@ -199,13 +201,13 @@ def main() -> None:
 
     fk = ForwardKinematics(robot, dtype=torch.float64)
 
-    def measure(name: str, result: Extraction, truth: Motion, skip: int) -> dict:
+    def measure(name: str, result: Extraction, truth: Motion, skip: int, camera) -> dict:
         """Compare one clip's extraction with its truth over the frames in view after the first `skip`."""
         seconds = result.seconds["detect"] + result.seconds["fit"]
-        seen = in_view(robot, truth, robot.canonical_camera)  # both sets are filmed from it
+        seen = in_view(robot, truth, camera)
         px = result.fit.reprojection_px[seen]
         keep = seen & (np.arange(len(seen)) >= skip)
-        truth_px = robot.canonical_camera.project_np(fk.landmarks(torch.tensor(truth.states[keep])).numpy())
+        truth_px = camera.project_np(fk.landmarks(torch.tensor(truth.states[keep])).numpy())
         return {
             "clip": name,
             "frames": len(seen),
@@ -240,7 +242,8 @@ def main() -> None:
         extractions += fit_detections(robot, found, settings, args.device)
     for clip, extraction in zip(clips, extractions, strict=True):
         (truth,) = read_motions(folder / clip["dir"] / "truth.npz")
-        rows.append(measure(clip["name"], extraction, truth, clip["skip"]))
+        camera = VideoMeta.read(folder / clip["dir"] / "video.json").camera_model()  # the one it was filmed with
+        rows.append(measure(clip["name"], extraction, truth, clip["skip"], camera))
     keys = ["detect_px", "mean_px", "max_px", "mpjpe_deg", "root_pos_cm", "root_rot_deg", "swapped", "seconds"]
     print(f"{'clip':52s} {'T':>4s} {'in view':>7s} " + " ".join(f"{k:>12s}" for k in keys))
     for r in rows:

@@ -4,8 +4,9 @@ Poses mix frames of choreographed behaviours, of fast procedural gaits and unifo
 camera jitters around the canonical view (position, focal length, now and then cutting the robot at the frame's edge).
 What a video model may draw is randomised: the robot's look (a built-in robot is rendered with its meshes
 or its primitives), light, floor and shell colours, light direction, floor reflection, and the image's
-defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes). Each sample is a top-down
-crop around the robot (as the keypoint model sees it at inference), stored as a JPEG, with landmark
+defects (motion blur, defocus, sensor noise, JPEG artefacts, occluding shapes) and resolution (a share of the
+frames is made smaller before its defects, as a lower-resolution video is, so that the crop is upsampled). Each
+sample is a top-down crop around the robot (as the keypoint model sees it at inference), stored as a JPEG, with landmark
 pixels in crop coordinates, visibility (inside the image, not hidden by another body, from a
 segmentation render, nor by an occluding shape) and the crop box in the full frame.
 
@@ -55,6 +56,11 @@ class SynthSettings:
     mesh_share: float = 0.6  # of a built-in robot's samples, rendered with its meshes; the rest with primitives
     defect_share: float = 0.5  # samples given one or more image defects
     truncated_share: float = 0.1  # views aimed off the robot, so that part of it leaves the frame
+    # Frames made smaller by a factor in ``low_res_scale`` before their defects and crop: half-size videos (the quick
+    # preset's, a video model's 480p) give upsampled crops, which full-size renders never showed the model
+    # (bench/README.md, "Low-resolution crops").
+    low_res_share: float = 0.3
+    low_res_scale: tuple[float, float] = (0.35, 0.8)
 
 
 def crop_box(points: np.ndarray, scale: float, center_jitter: np.ndarray | None = None) -> np.ndarray:
@@ -245,14 +251,19 @@ class _ShardRenderer:
             randomiser.reset()
             pixels = camera.project_np(self.fk.landmarks(torch.tensor(state)).numpy())
             seen = visibility(robot, renderer, state, pixels)
+            # Both drawn always, so that the share changes only the images, not the poses and cameras after.
+            scale, low = float(rng.uniform(*settings.low_res_scale)), rng.random() < settings.low_res_share
+            scale = scale if low else 1.0
+            if low:
+                image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
             if rng.random() < settings.defect_share:
-                image, unoccluded = degrade(image, pixels, rng)
+                image, unoccluded = degrade(image, pixels * scale, rng)
                 seen &= unoccluded
             extent = (pixels.max(0) - pixels.min(0)).max()
             box = crop_box(
                 pixels, rng.uniform(*settings.padding), rng.normal(scale=settings.centre_jitter * extent, size=2)
             )
-            crop = crop_image(image, box, settings.crop)
+            crop = crop_image(image, box * scale, settings.crop)
             name = str(self.out_dir / "images" / f"{start + i:06d}.jpg")
             cv2.imwrite(name, crop[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
             out.keypoints[i] = (pixels - box[:2]) * settings.crop / box[2]

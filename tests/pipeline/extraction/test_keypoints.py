@@ -4,7 +4,7 @@ learns, checkpoints that carry their landmark set, inference that follows a clip
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import mujoco
 import numpy as np
@@ -76,6 +76,24 @@ def test_the_dataset_shows_both_looks_of_a_built_in_robot(dataset_dir):
     looks = KeypointDataset(dataset_dir).info["looks"]
     assert len(looks) == 48 and set(looks) == {"mesh", "primitive"}
     assert 0.4 < looks.count("mesh") / 48 < 0.8  # SynthSettings.mesh_share of them: the real robot's look
+
+
+def test_low_resolution_frames_give_the_same_labels_with_less_detail(go2, tmp_path):
+    """A frame made smaller before its crop, as a half-size video is, is the same sample upsampled: its labels are
+    unchanged and its crop holds less fine detail."""
+    import cv2
+
+    settings = SynthSettings(count=6, seed=4, crop=128, defect_share=0.0, low_res_scale=(0.4, 0.5))
+    full, low = (make_dataset(go2, tmp_path / str(share), replace(settings, low_res_share=share)) for share in (0, 1))
+    a, b = np.load(full / "annotations.npz"), np.load(low / "annotations.npz")
+    for key in ("keypoints", "visible", "boxes", "states"):
+        np.testing.assert_array_equal(a[key], b[key])
+
+    def detail(folder, i):
+        grey = cv2.imread(str(folder / f"images/{i:06d}.jpg"), cv2.IMREAD_GRAYSCALE).astype(np.float64)
+        return cv2.Laplacian(grey, cv2.CV_64F).var()
+
+    assert all(detail(low, i) < 0.7 * detail(full, i) for i in range(6))
 
 
 @pytest.mark.parametrize("kind", DEFECTS)
