@@ -3,7 +3,7 @@
 # .devwheels/c0..cN: a site-packages folder for Python 3.12, xz-compressed (≈ 290 MB) and split
 # into parts, one per device call (a call carries at most 64 MiB, the tracked tree included).
 # On the device, after the last part:  cat /tmp/dw/part_* | xz -d | tar x -C /tmp; PYTHONPATH=/tmp/site312
-# (and, from .devwheels/ffmpeg where needed, xz -d | tar x -C /tmp)
+# (and, from .devwheels/f0.. where needed, the same into /tmp/ff: cat /tmp/ff/part_* | xz -d | tar x -C /tmp)
 #   bash bench/pack_device_site.sh            # everything unimo needs (six parts)
 #   bash bench/pack_device_site.sh tracking   # only what bench/tracking.py needs (`gpu_figures.sh gate`)
 #   bash bench/pack_device_site.sh extraction # only what `bench/extraction.py --clips-from` needs
@@ -46,7 +46,7 @@ python3 -m pip install -q --no-deps --only-binary=:all: --python-version 3.12 --
 # What nothing here imports: Ray's Java runtime (35 MB), Warp's examples, MuJoCo Studio's browser
 # build. Fewer parts, fewer device calls before a run can start.
 rm -rf "$work/site312/ray/jars" "$work/site312/warp/examples" "$work/site312/mujoco_studio_wasm"
-# ffmpeg (≈ 50 MB compressed) only goes in its own part, carried where the machine has no ffmpeg of its own
+# ffmpeg (≈ 50 MB compressed) only goes in its own parts, carried where the machine has no ffmpeg of its own
 # (then IMAGEIO_FFMPEG_EXE=/tmp/ffmpeg/ffmpeg-linux-x86_64-*).
 mkdir -p "$work/ffmpeg" && mv "$work"/site312/imageio_ffmpeg/binaries/ffmpeg-* "$work/ffmpeg/" 2>/dev/null || true
 tar cf - -C "$work" site312 | xz -T0 -6 > "$work/site.tar.xz"
@@ -57,7 +57,12 @@ tree=$(git ls-files -z | du -cb --files0-from=- | tail -1 | cut -f1)
 split -b $(( 62 * 1048576 - tree )) -d "$work/site.tar.xz" .devwheels/part_
 n=0
 for p in .devwheels/part_*; do mkdir -p ".devwheels/c$n" && mv "$p" ".devwheels/c$n/"; n=$((n+1)); done
-mkdir -p .devwheels/ffmpeg && tar cf - -C "$work" ffmpeg | xz -T0 -9e > .devwheels/ffmpeg/ffmpeg.tar.xz
+# ffmpeg's parts, split as the site's are (with a 23-MB tree, its 48 MB no longer fit one call beside it):
+# .devwheels/f0, f1 …, and on the device  cat part_* | xz -d | tar x -C /tmp
+tar cf - -C "$work" ffmpeg | xz -T0 -9e > "$work/ffmpeg.tar.xz"
+split -b $(( 62 * 1048576 - tree )) -d "$work/ffmpeg.tar.xz" .devwheels/ffpart_
+m=0
+for p in .devwheels/ffpart_*; do mkdir -p ".devwheels/f$m" && mv "$p" ".devwheels/f$m/part_$m"; m=$((m+1)); done
 grep -qx '/.devwheels/' .git/info/exclude 2>/dev/null || echo '/.devwheels/' >> .git/info/exclude
 rm -rf "$work"
-echo "$n parts in .devwheels/c0..c$((n-1)); carry one per call, back to back (the machine goes 30 s after a call)"
+echo "$n parts in .devwheels/c0..c$((n-1)) and ffmpeg's $m in .devwheels/f0..f$((m-1)); carry one per call, back to back (the machine goes 30 s after a call)"
