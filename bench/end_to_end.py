@@ -1,5 +1,7 @@
 """End-to-end throughput of the whole pipeline on the embedded defaults (`unimo run`), and where the
-time goes: motions per hour (wall clock) and each stage's share of the summed stage-run time.
+time goes: motions per hour (wall clock), each stage's share of the summed stage-run time, and the wall time
+with at least one of its runs going ("busy"). Packed runs (tracking's tries, extraction's clips) each count their
+pack's whole time in the sum, so a packed stage's sum overstates what it holds; its busy time does not.
 
     .venv/bin/python bench/end_to_end.py [--prompts 4] [--quick] [--settings F.json] [--deadline S] [--json out.json]
                                          [--keep-db unimo.db]
@@ -71,11 +73,14 @@ def main() -> None:
         if args.keep_db:
             shutil.copyfile(f"{home}/unimo.db", args.keep_db)
     ended = sum(n for state, n in states.items() if state in TERMINAL)
-    busy: dict[str, float] = defaultdict(float)
+    summed: dict[str, float] = defaultdict(float)
+    spans: dict[str, list[tuple[float, float]]] = defaultdict(list)
     for stage, started, finished in runs:
         if started and finished:
-            busy[stage] += (_t(finished) - _t(started)).total_seconds()
-    total = sum(busy.values())
+            summed[stage] += (_t(finished) - _t(started)).total_seconds()
+            spans[stage].append((_t(started).timestamp(), _t(finished).timestamp()))
+    walls = {stage: _union(s) for stage, s in spans.items()}
+    total = sum(summed.values())
     motions = sum(states.values())
     cut = f", stopped at the {args.deadline:.0f} s deadline with {ended} ended" if interrupted else ""
     settings = ("quick" if args.quick else "default") + (f" + {args.settings.name}" if args.settings else "")
@@ -86,8 +91,9 @@ def main() -> None:
     accepted = states.get(MotionState.ACCEPTED.value, 0)
     print(f"{motions} motions ({states}) in {wall:.0f} s wall{cut}: {3600 * ended / wall:.0f} motions/hour ended, "
           f"{3600 * accepted / wall:.0f} accepted")  # fmt: skip
-    for stage, seconds in sorted(busy.items(), key=lambda kv: -kv[1]):
-        print(f"  {stage:15s} {seconds:7.1f} s  {100 * seconds / total:5.1f} %")
+    for stage, seconds in sorted(summed.items(), key=lambda kv: -kv[1]):
+        share = 100 * seconds / total
+        print(f"  {stage:15s} {seconds:7.1f} s  {share:5.1f} %   busy {walls[stage]:6.1f} s of the wall")
     if args.json:
         args.json.write_text(
             json.dumps(
@@ -96,7 +102,8 @@ def main() -> None:
                     "states": states,
                     "ended": ended,
                     "accepted": accepted,
-                    "stage_seconds": busy,
+                    "stage_seconds": summed,
+                    "stage_busy_wall_s": walls,
                     "card": card,
                 },
                 indent=2,
@@ -108,6 +115,15 @@ def _card() -> str:
     import torch
 
     return torch.cuda.get_device_name() if torch.cuda.is_available() else ""
+
+
+def _union(spans: list[tuple[float, float]]) -> float:
+    """Seconds covered by at least one of the (start, end) spans."""
+    covered, reach = 0.0, float("-inf")
+    for start, end in sorted(spans):
+        covered += max(0.0, end - max(start, reach))
+        reach = max(reach, end)
+    return covered
 
 
 def _t(value):

@@ -128,9 +128,11 @@ PY
   e2e)
     # `unimo run` on the embedded defaults, the GPU stages given the card (generation renders with EGL, through the
     # gl part's loader where the machine has none).
-    # More tries in flight than the dispatcher's default 16: the two tracking actors' 16 tries, waiting in their packs,
-    # held every slot of the 2026-12-22 run, and the cheap gates behind them waited (bench/README.md, "End to end").
-    export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.5, "max_concurrency": 8}, "extracting": {"num_gpus": 0.25}}'
+    # An actor trains one pack at a time, so one tracking actor ran its packs of 4 one after the other, 2.6 min
+    # each, on a card that ran 1.8x the env-steps with four small simulators at once: four actors share the card
+    # (bench/README.md, "End to end", "one pack at a time"). More tries in flight than the dispatcher's default 16,
+    # so that the tries waiting in packs do not hold every slot and the cheap gates behind them wait.
+    export UNIMO_STAGE_RESOURCES='{"tracking": {"num_gpus": 0.2, "actors": 4, "max_concurrency": 8}, "extracting": {"num_gpus": 0.2}}'
     export UNIMO_MAX_IN_FLIGHT=${UNIMO_MAX_IN_FLIGHT:-48}
     python3 bench/end_to_end.py --prompts "${2:-8}" --settings bench/gpu_e2e_settings.json ${3:+--deadline "$3"} \
       --json "$out/e2e.json" --keep-db "$out/e2e.db" 2>&1 | tee "$out/e2e.log" ;;

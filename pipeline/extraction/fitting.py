@@ -5,7 +5,8 @@
 2. All frames at once in torch (CPU or GPU), as least squares solved by Levenberg–Marquardt over the whole
    clip (``banded_lm``): confidence-weighted robust reprojection error through the robot's forward
    kinematics and the pinhole camera, plus temporal smoothness, joint limits and the floor; then feet
-   found in stance (low and still) are held on the floor without sliding.
+   found in stance (low and still) are held on the floor without sliding, the smoothness made robust (Huber)
+   from the first pass's accelerations, so that a fast step keeps its height.
    Between the two passes, left/right landmark pairs the detector swapped (a side view shows both
    legs of a pair on top of each other) are swapped back where the first pass explains them far better.
 
@@ -47,6 +48,11 @@ class FitSettings:
     # On root and joint accelerations (per frame², rad or m). 5e1, not more: mocap-speed motion was
     # over-smoothed at 2e3 (MPJPE 4.6–9.5° → 3.1–5.7° on the in-view mocap renders, bench/README.md).
     smooth_weight: float = 5e1
+    # In the contact pass the acceleration term is robust (Huber, one reweighting from the first pass): a triple of
+    # frames whose 19-D second difference is over this (per frame²) is penalised linearly, not quadratically. A fast
+    # step's peak is spared: a spin's 6.6-cm, 5-frame foot lift was fitted 2–3 cm high by the quadratic term alone,
+    # under the pre-check's contact height, so good spins read as skating (bench/README.md, "smoothing made robust").
+    smooth_huber: float = 1e-2
     limit_weight: float = 1e4
     floor_weight: float = 1e4
     contact_weight: float = 3e3
@@ -62,6 +68,10 @@ class FitSettings:
     swap_ratio: float = 0.5
     swap_min_px: float = 8.0
     output_fps: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.smooth_huber <= 0:
+            raise ValueError("smooth_huber must be above 0 (per frame²; a large one keeps the term quadratic)")
 
 
 @dataclass(frozen=True)
@@ -192,8 +202,9 @@ class KinematicFitter:
         weight = torch.tensor(_packed(confidences, frames), device=dev)
         length = torch.as_tensor(lengths, device=dev)
         none_planted = torch.zeros(len(clips), frames, 4, dtype=torch.float64, device=dev)
+        quadratic = torch.ones(len(clips), max(frames - 2, 0), dtype=torch.float64, device=dev)
         states = minimise(
-            self._problem(camera, target, weight, none_planted, length), states, s.iterations, s.tolerance
+            self._problem(camera, target, weight, none_planted, length, quadratic), states, s.iterations, s.tolerance
         )
         with torch.no_grad():
             pixels, _ = camera.project(self.fk.landmarks(states))
@@ -201,7 +212,10 @@ class KinematicFitter:
             feet = self.fk.feet(states).cpu().numpy()
         planted = [self._planted(f[:n], c.fps) for f, n, c in zip(feet, lengths, clips, strict=True)]
         planted_t = torch.as_tensor(_packed(planted, frames), dtype=torch.float64, device=dev)
-        problem = self._problem(camera, target, weight, planted_t, length)
+        with torch.no_grad():
+            accel = (states[:, 2:] - 2 * states[:, 1:-1] + states[:, :-2]).norm(dim=-1)
+            huber = (s.smooth_huber / accel.clamp_min(1e-12)).clamp(max=1.0)  # IRLS weight of a Huber loss
+        problem = self._problem(camera, target, weight, planted_t, length, huber)
         states = minimise(problem, states, s.contact_iterations, s.tolerance)
         with torch.no_grad():
             pixels, _ = camera.project(self.fk.landmarks(states))
@@ -243,13 +257,13 @@ class KinematicFitter:
             },
         )
 
-    def _problem(
-        self, camera: Camera, target: torch.Tensor, weight: torch.Tensor, planted: torch.Tensor, length: torch.Tensor
-    ) -> Problem:
+    def _problem(self, camera: Camera, target: torch.Tensor, weight: torch.Tensor, planted: torch.Tensor,
+                 length: torch.Tensor, accel_scale: torch.Tensor) -> Problem:  # fmt: skip
         """The objective of packed clips (B, T, …; clip b's frames from ``length[b]`` on are padding) as least
         squares: confidence-weighted robust reprojection (Huber), joint limits, the floor, feet found planted
-        held at the stance height without sliding, and smooth accelerations of the root and joints. Each weight
-        is a share of a mean over the clip's own frames, so that a term means the same at any clip length."""
+        held at the stance height without sliding, and smooth accelerations of the root and joints, each triple
+        of frames' weight scaled by ``accel_scale`` (B, T-2). Each weight is a share of a mean over the clip's own
+        frames, so that a term means the same at any clip length."""
         s = self.settings
         frames = target.shape[1]
         real = torch.arange(frames, device=target.device) < length[:, None]  # (B, T)
@@ -266,7 +280,7 @@ class KinematicFitter:
         slide = (20 * s.contact_weight / both.sum((1, 2), keepdim=True).clamp_min(1)) ** 0.5 * both.repeat_interleave(
             2, dim=-1
         )
-        accel_weight = s.smooth_weight / (n[..., 0] - 2).clamp_min(1) * real[:, 2:]  # (B, T-2): triples in the clip
+        accel_weight = s.smooth_weight / (n[..., 0] - 2).clamp_min(1) * real[:, 2:] * accel_scale  # (B, T-2)
 
         def terms(states: torch.Tensor):
             poses = self.fk(states)  # one FK pass serves landmarks and feet

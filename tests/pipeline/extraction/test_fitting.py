@@ -132,3 +132,37 @@ def test_a_robot_pronking_away_from_the_camera_keeps_its_root(go2, tmp_path):
     result = extract(robot, KeypointDetector(DEFAULT_CHECKPOINT), made.video, VideoMeta.read(tmp_path / "video.json"))
     root_cm = 100 * np.linalg.norm(result.fit.frame_states[:, :3] - truth[:, :3], axis=1)
     assert root_cm.max() < 30.0 and np.median(root_cm) < 10.0, root_cm.round(0)
+
+
+def test_a_spins_fast_steps_keep_their_height_so_its_feet_do_not_read_as_skating(go2):
+    """A spin steps round in 5-frame steps. A quadratic acceleration penalty flattened each step under the pre-check's
+    contact height, so a good spin's feet slid 30-40 cm along the floor; the robust one (``smooth_huber``) spares a
+    step's peak, and the fit of the same landmarks passes."""
+    from pipeline.tracking.feasibility import check_reference
+
+    spin = parse_prompt("spin around in a full circle to the right quickly")
+    truth = resample(Choreographer(go2)(spin, seed=7).motion, 24.0)
+    fk = ForwardKinematics(go2, dtype=torch.float64)
+    pixels = go2.canonical_camera.project_np(fk.landmarks(torch.tensor(truth.states)).numpy())
+    pixels += np.random.default_rng(7).normal(scale=1.0, size=pixels.shape)
+    confidence = np.ones(pixels.shape[:2])
+    fits = {
+        name: KinematicFitter(go2, settings).fit(pixels, confidence, go2.canonical_camera, fps=24.0)
+        for name, settings in (("robust", FitSettings()), ("quadratic", FitSettings(smooth_huber=1e9)))
+    }
+    stand_z = float(fk.feet(torch.as_tensor(go2.default_state()))[:, 2].mean())
+    height = lambda states: fk.feet(torch.tensor(states))[..., 2].numpy() - stand_z  # noqa: E731
+    stepping = height(truth.states) > 0.03  # (T, 4): a foot in the air, mid-step
+    lift = {name: height(f.frame_states)[stepping].mean() for name, f in fits.items()}
+    true_lift = height(truth.states)[stepping].mean()
+    assert lift["robust"] > 0.75 * true_lift > lift["quadratic"], (lift, true_lift)
+    robust, quadratic = (check_reference(go2, fits[name].motion) for name in ("robust", "quadratic"))
+    assert robust.passed, robust.reason
+    assert not quadratic.passed and "skating" in quadratic.reason
+    mpjpe = {name: _errors(f.frame_states, truth.states)[0] for name, f in fits.items()}
+    assert mpjpe["robust"] < mpjpe["quadratic"], mpjpe
+
+
+def test_a_robust_smoothing_threshold_must_be_positive():
+    with pytest.raises(ValueError, match="smooth_huber"):
+        FitSettings(smooth_huber=0.0)  # every acceleration weight would be 0: no smoothing at all
