@@ -40,7 +40,7 @@ class Settings(BaseSettings):
     stage_resources: dict[str, StageResources] = Field(default_factory=dict)
     # The alignment gate in the pipeline (UNIMO_ALIGNMENT_GATE=1). Off by default: with it on, the README's first
     # command accepts nothing, since the quick tracking budget accepts only a motion the extraction flattened
-    # into standing, which this gate rejects (README, "weak points"); it goes on with the universal tracker.
+    # into standing, which this gate rejects (README, "weak points"); still so with the universal tracker's start.
     alignment_gate: bool = False
 
     # Dispatcher.
