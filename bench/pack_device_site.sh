@@ -54,15 +54,20 @@ rm -rf .devwheels && mkdir -p .devwheels
 # A part and the tracked tree (the committed weights and training states included) in one call's 64 MiB, with
 # 2 MiB to spare for what else a call carries.
 tree=$(git ls-files -z | du -cb --files0-from=- | tail -1 | cut -f1)
-split -b $(( 62 * 1048576 - tree )) -d "$work/site.tar.xz" .devwheels/part_
-n=0
-for p in .devwheels/part_*; do mkdir -p ".devwheels/c$n" && mv "$p" ".devwheels/c$n/"; n=$((n+1)); done
-# ffmpeg's parts, split as the site's are (with a 23-MB tree, its 48 MB no longer fit one call beside it):
-# .devwheels/f0, f1 …, and on the device  cat part_* | xz -d | tar x -C /tmp
+# ARCHIVE split into such parts, one to a folder: .devwheels/PREFIX0, PREFIX1 …; prints how many.
+into_parts() {
+  local i=0
+  split -b $(( 62 * 1048576 - tree )) -d "$1" ".devwheels/$2_part_"
+  for p in .devwheels/"$2"_part_*; do
+    mkdir -p ".devwheels/$2$i" && mv "$p" ".devwheels/$2$i/part_${p##*_part_}"; i=$((i+1))
+  done
+  echo "$i"
+}
+n=$(into_parts "$work/site.tar.xz" c)
+# ffmpeg split the same way (with a 23-MB tree, its 48 MB no longer fit one call beside it): .devwheels/f0, f1 …,
+# and on the device  cat part_* | xz -d | tar x -C /tmp
 tar cf - -C "$work" ffmpeg | xz -T0 -9e > "$work/ffmpeg.tar.xz"
-split -b $(( 62 * 1048576 - tree )) -d "$work/ffmpeg.tar.xz" .devwheels/ffpart_
-m=0
-for p in .devwheels/ffpart_*; do mkdir -p ".devwheels/f$m" && mv "$p" ".devwheels/f$m/part_$m"; m=$((m+1)); done
+m=$(into_parts "$work/ffmpeg.tar.xz" f)
 grep -qx '/.devwheels/' .git/info/exclude 2>/dev/null || echo '/.devwheels/' >> .git/info/exclude
 rm -rf "$work"
 echo "$n parts in .devwheels/c0..c$((n-1)) and ffmpeg's $m in .devwheels/f0..f$((m-1)); carry one per call, back to back (the machine goes 30 s after a call)"
